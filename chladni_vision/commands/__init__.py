@@ -1,0 +1,4 @@
+"""One module per `chladni` subcommand: ``register(subparsers, common)`` adds the parser.
+
+Keep these modules light: import heavy libraries inside ``run``.
+"""
