@@ -1,0 +1,57 @@
+"""Rectification of the plate plane: photo -> metric top view (docs/rectification.md).
+
+- ``rectify_markers``: the rig's AprilTag/ArUco tags (or its ChArUco board) -> homography.
+- ``rectify_rim``: no markers: the plate rim's ellipse -> circle (with a camera, the plane's
+  orientation from the conic).
+- ``rectify``: markers when the rig has them, else the rim.
+- ``top_view``: warp to a square top view of the plate.
+"""
+from __future__ import annotations
+
+from ._core import Rectification, as_grey8, distort_px, undistort_px
+from .tags import TagDetections, detect_tags, rectify_markers
+from .topview import TopView, top_view
+
+__all__ = ["Rectification", "TagDetections", "TopView", "detect_tags", "rectify_markers", "rectify_rim",
+           "find_rim", "RimFit", "rectify", "top_view", "undistort_px", "distort_px", "as_grey8"]
+
+
+def __getattr__(name):
+    if name in ("rectify_rim", "find_rim", "RimFit"):
+        from . import rim
+
+        return getattr(rim, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def rectify(grey, rig=None, camera=None) -> Rectification:
+    """Markers when the rig has them (falling back to the rim when too few are seen), else the rim.
+
+    ``rig`` and ``camera`` may be paths, dicts or loaded objects.
+    """
+    from ..formats import load_camera, load_rig
+
+    rig = None if rig is None else load_rig(rig)
+    camera = None if camera is None else load_camera(camera)
+    radius_mm = None
+    if rig is not None:
+        if rig.plate.shape == "circle":
+            radius_mm = rig.plate.radius_mm
+        if rig.markers is not None or rig.board is not None:
+            rect = rectify_markers(grey, rig, camera)
+            if rect:
+                return rect
+            from .rim import rectify_rim
+            fallback = rectify_rim(grey, camera, radius_mm=radius_mm) if rig.plate.shape == "circle" else None
+            if fallback:
+                fallback.details["markers_failed"] = rect.reason
+                return fallback
+            return rect
+        if rig.plate.shape != "circle":
+            from ._core import failed
+
+            return failed("rim", f"not circular: the rig's plate is a {rig.plate.shape}; "
+                                 "a non-circular plate needs markers")
+    from .rim import rectify_rim
+
+    return rectify_rim(grey, camera, radius_mm=radius_mm)
