@@ -1,0 +1,637 @@
+"""Nodal geometry from a sand map: nodal circles (r/a, ellipticity, centre offset, coverage),
+nodal diameters (count m, angles, orientation phi), the rim and the dead centre.
+
+Everything is measured in polar coordinates about the plate centre (``cv2.warpPolar``): a nodal
+circle is a ridge of the radial profile at every angle, m nodal diameters are 2m equally spaced
+rays in the angular profile. Detectors (profiles, scores) are separate from the peak picking,
+in the style of ``skimage.transform.hough_line`` / ``hough_line_peaks``.
+
+Physics used (docs/analysis.md, "Geometry"): for u = R(r) cos(m (theta - phi)) the nodal set is
+m diameters, 180/m degrees apart, plus the circles R(r) = 0. Near the centre R ~ r^m, so for
+m >= 2 the lines merge into a blob there; diameters are therefore measured on annuli away from
+the centre and from the circles, and circles on the radial profile with the diameters' sectors
+left out. A free edge is not nodal (no sand at the rim), a clamped or supported edge is.
+
+Angles are in degrees in the top-view frame (= plate frame: from +x toward +y, y down), radii in
+units of the rim radius a.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Candidate numbers of nodal diameters scored by :func:`diameter_scores`.
+MAX_M = 12
+#: Angular bins of the polar warp (0.5 deg).
+N_THETA = 720
+
+
+# ------------------------------------------------------------------------------- results
+
+@dataclass
+class NodalCircle:
+    """One interior nodal circle. Radii and offsets over the rim radius a.
+
+    radius_over_a: mean radius (circle fit when enough of it is seen, else the profile ridge);
+    radius_std_over_a: scatter of the per-angle ridge radii about the fit; ellipticity:
+    1 - minor/major axis of an ellipse fit (0 when it could not be fitted); center_offset_over_a:
+    (dx, dy) of the fitted centre from the plate centre; coverage: fraction of the measurable
+    circumference with sand on the circle; strength: ridge height in density units.
+    """
+
+    radius_over_a: float
+    radius_std_over_a: float
+    ellipticity: float
+    center_offset_over_a: tuple[float, float]
+    coverage: float
+    strength: float
+    profile_radius_over_a: float = float("nan")
+
+
+@dataclass
+class NodalDiameter:
+    """One nodal diameter: angle in [0, 180) degrees, strength (mean ridge height, density
+    units), coverage (fraction of the measurable length with sand), offset of the line from the
+    centre (over a)."""
+
+    angle_deg: float
+    strength: float
+    coverage: float
+    offset_over_a: float = 0.0
+
+
+@dataclass
+class NodalGeometry:
+    """The nodal geometry of one pattern; falsy (``ok`` False, ``reason``) when none is found.
+
+    circles: interior nodal circles, ascending radius; diameters: sorted by angle;
+    m: number of nodal diameters; phi_deg: orientation of cos(m (theta - phi)) (an antinodal
+    direction, in [0, 180/m)), None for m = 0; m_scores: evidence per candidate m in [0, 1]
+    (m = 0 included); rim_is_nodal: sand on the rim (True), not (False), unclear (None);
+    centre_blob: sand piled at the dead centre; angular_purity: fraction of the angular
+    profiles' power in the harmonics of 2m (a clean single mode is near 1; None for m = 0);
+    radial_profile / angular_profile: (2, N) arrays
+    of (r/a, density) and (angle deg, density) for diagnostics and plots.
+    """
+
+    ok: bool
+    reason: str | None
+    circles: list = field(default_factory=list)
+    diameters: list = field(default_factory=list)
+    m: int = 0
+    phi_deg: float | None = None
+    m_scores: dict = field(default_factory=dict)
+    rim_is_nodal: bool | None = None
+    centre_blob: bool = False
+    radial_profile: np.ndarray = field(default_factory=lambda: np.zeros((2, 0)))
+    angular_profile: np.ndarray = field(default_factory=lambda: np.zeros((2, 0)))
+    particles: str = "nodes"
+    details: dict = field(default_factory=dict)
+    angular_purity: float | None = None
+
+    def __bool__(self) -> bool:
+        return bool(self.ok)
+
+    @property
+    def circle_radii_over_a(self) -> list[float]:
+        return [c.radius_over_a for c in self.circles]
+
+    @property
+    def diameter_angles_deg(self) -> list[float]:
+        return [d.angle_deg for d in self.diameters]
+
+
+@dataclass
+class Polar:
+    """A polar resampling about the plate centre: ``values[i, j]`` at angle ``theta_deg[i]``
+    (from +x toward +y) and radius ``r_over_a[j]``; ``valid`` marks samples inside the analysed
+    plate area."""
+
+    values: np.ndarray
+    valid: np.ndarray
+    r_over_a: np.ndarray
+    theta_deg: np.ndarray
+
+
+# ------------------------------------------------------------------------------- polar warp
+
+def polar_warp(image, center_px, radius_px, *, valid=None, n_r: int | None = None,
+               n_theta: int = N_THETA, r_max_over_a: float = 1.0) -> Polar:
+    """Resample ``image`` on a polar grid with ``cv2.warpPolar`` (linear radius).
+
+    Column j is r = j * r_max_over_a / n_r (in a), row i is theta = i * 360 / n_theta degrees.
+    ``valid`` (bool image) is warped alongside; samples less than half inside it are invalid.
+    n_r defaults to the radius in px (1 px bins), clipped to [100, 600].
+    """
+    import cv2
+
+    R = float(radius_px)
+    if not (np.isfinite(R) and R > 4):
+        raise ValueError(f"radius_px: must be a finite radius > 4 px, got {radius_px!r}")
+    if n_r is None:
+        n_r = int(np.clip(round(R * r_max_over_a), 100, 600))
+    c = (float(center_px[0]), float(center_px[1]))
+    flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    vals = cv2.warpPolar(img, (n_r, n_theta), c, R * r_max_over_a, flags)
+    if valid is None:
+        valid = np.ones(img.shape[:2], bool)
+    v = cv2.warpPolar(np.ascontiguousarray(valid, dtype=np.float32), (n_r, n_theta), c,
+                      R * r_max_over_a, flags) > 0.5
+    r = np.arange(n_r) * (r_max_over_a / n_r)
+    th = np.arange(n_theta) * (360.0 / n_theta)
+    return Polar(values=vals, valid=v, r_over_a=r, theta_deg=th)
+
+
+def _as_polar(x, center_px, radius_px, valid) -> Polar:
+    if isinstance(x, Polar):
+        return x
+    if center_px is None or radius_px is None:
+        raise ValueError("center_px/radius_px: required when passing an image rather than a Polar")
+    return polar_warp(x, center_px, radius_px, valid=valid)
+
+
+def _masked_mean(values, w, axis):
+    s = (values * w).sum(axis=axis)
+    n = w.sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, s / np.maximum(n, 1e-12), np.nan)
+
+
+def line_exclusion(polar: Polar, angles_deg, half_width_over_a: float) -> np.ndarray:
+    """Bool (n_theta, n_r): polar samples within ``half_width_over_a`` of any of the diameters
+    (lines through the centre at ``angles_deg``)."""
+    out = np.zeros(polar.values.shape, bool)
+    th = np.deg2rad(polar.theta_deg)[:, None]
+    r = polar.r_over_a[None, :]
+    for a in np.atleast_1d(angles_deg):
+        out |= np.abs(r * np.sin(th - np.deg2rad(a))) < half_width_over_a
+    return out
+
+
+def radial_profile(density, center_px=None, radius_px=None, *, valid=None, exclude=None,
+                   statistic: str = "mean"):
+    """Sand density vs r/a averaged over angle: returns (r_over_a, profile) with NaN where no
+    valid sample exists. ``exclude``: bool (n_theta, n_r) polar samples to leave out (e.g. the
+    diameters, from :func:`line_exclusion`); statistic: "mean" or "median" (robust to
+    diameters and clumps). ``density`` is an image (with center_px, radius_px) or a Polar."""
+    p = _as_polar(density, center_px, radius_px, valid)
+    w = p.valid if exclude is None else (p.valid & ~exclude)
+    if statistic == "mean":
+        prof = _masked_mean(p.values, w, axis=0)
+    elif statistic == "median":
+        # Every other angle is plenty for a median over ~360 samples; columns with all samples
+        # valid (most) take the fast path.
+        v, ww = p.values[::2], w[::2]
+        prof = np.full(v.shape[1], np.nan)
+        full = ww.all(axis=0)
+        if full.any():
+            prof[full] = np.median(v[:, full], axis=0)
+        part = ~full & (ww.sum(axis=0) >= 3)
+        for j in np.nonzero(part)[0]:
+            prof[j] = np.median(v[ww[:, j], j])
+    else:
+        raise ValueError(f"statistic: expected 'mean' or 'median', got {statistic!r}")
+    return p.r_over_a, prof
+
+
+def angular_profile(density, center_px=None, radius_px=None, *, r_range_over_a=(0.2, 0.95),
+                    valid=None, exclude=None):
+    """Sand density vs angle (deg) averaged over an annulus: returns (theta_deg, profile);
+    bins without a valid sample are NaN. ``exclude`` as in :func:`radial_profile`."""
+    p = _as_polar(density, center_px, radius_px, valid)
+    lo, hi = r_range_over_a
+    cols = (p.r_over_a >= lo) & (p.r_over_a < hi)
+    w = p.valid[:, cols] if exclude is None else (p.valid & ~exclude)[:, cols]
+    return p.theta_deg, _masked_mean(p.values[:, cols], w, axis=1)
+
+
+# ------------------------------------------------------------------------------- diameters
+
+def _fill_circular(x: np.ndarray) -> np.ndarray:
+    """Fill NaNs of a circular profile by linear interpolation between valid neighbours."""
+    ok = np.isfinite(x)
+    if ok.all() or not ok.any():
+        return np.nan_to_num(x)
+    n = len(x)
+    idx = np.arange(n)
+    xi, xv = idx[ok], x[ok]
+    xi = np.concatenate([xi - n, xi, xi + n])
+    xv = np.concatenate([xv, xv, xv])
+    return np.interp(idx, xi, xv)
+
+
+def diameter_scores(angular_profiles, weights=None, *, max_m: int = MAX_M,
+                    widths_deg=(1.0, 2.0, 4.0, 8.0)):
+    """Evidence for m nodal diameters in angular profiles (K, n_theta) over 360 degrees, one per
+    annulus.
+
+    For each m the profiles are correlated (Pearson) with a comb of 2m Gaussian peaks 180/m
+    degrees apart, for a few peak widths. Diameters are radial, so the comb's rotation is
+    common to all annuli: the weighted mean of the annuli's correlation curves is maximised
+    jointly (a straight streak that misses the centre, or lines that are not radial, lose).
+    A comb of the wrong m leaves peaks unexplained or predicts empty ones, so sub- and
+    super-harmonics score lower.
+
+    Returns (scores {m: r in [0, 1]}, line angles {m: angle of the first line in [0, 180/m)},
+    per-annulus correlations at the joint rotation (K, max_m), purity {m: fraction of the
+    profiles' non-constant power in the harmonics of 2m}). ``weights`` (K,) weight the annuli
+    (default: their standard deviation).
+    """
+    P = np.atleast_2d(np.asarray(angular_profiles, dtype=float))
+    K, N = P.shape
+    P = np.array([_fill_circular(p) for p in P])
+    P0 = P - P.mean(axis=1, keepdims=True)
+    norm = np.linalg.norm(P0, axis=1)
+    if weights is None:
+        weights = norm / np.sqrt(N)
+    weights = np.asarray(weights, float)
+    wn = weights / weights.sum() if weights.sum() > 0 else np.full(K, 1.0 / K)
+    F = np.fft.rfft(P0, axis=1)
+    power = np.abs(F) ** 2
+    power[:, 0] = 0.0
+    k = np.arange(F.shape[1])
+    theta = np.arange(N) * (2 * np.pi / N)
+    scores, angles, purity = {}, {}, {}
+    per = np.zeros((K, max_m))
+    for m in range(1, max_m + 1):
+        harm = (k % (2 * m) == 0) & (k > 0)
+        tot = power.sum(axis=1)
+        purity[m] = float((wn * power[:, harm].sum(axis=1) / np.maximum(tot, 1e-30)).sum())
+        best, best_j, best_r = -np.inf, 0, np.zeros(K)
+        for w in widths_deg:
+            s = np.deg2rad(w)
+            if 2 * m * s > 0.9 * np.pi / 2 and w != widths_deg[0]:
+                continue  # wider than a quarter period: the comb is a sinusoid already tried
+            T = np.where(harm, np.exp(-0.5 * (k * s) ** 2), 0.0)  # comb with a peak at 0
+            tn = np.sqrt(2.0 * N * (T ** 2).sum())                 # ||t|| (zero-mean comb)
+            if tn <= 0:
+                continue
+            # irfft(F T) = (1/N) sum_n p0(theta_n) t(theta_n - theta_j): the comb at theta_j
+            c = np.fft.irfft(F * T[None, :], n=N, axis=1)
+            r = N * c / (np.maximum(norm, 1e-12)[:, None] * tn)   # Pearson curves (K, N)
+            joint = wn @ r
+            j = int(np.argmax(joint))
+            if joint[j] > best:
+                best, best_j, best_r = float(joint[j]), j, r[:, j]
+        scores[m] = float(np.clip(best, 0.0, 1.0))
+        per[:, m - 1] = np.clip(best_r, 0.0, 1.0)
+        angles[m] = float(np.mod(np.rad2deg(theta[best_j]), 180.0 / m))
+    return scores, angles, per, purity
+
+
+def pick_m(scores: dict, *, min_score: float = 0.45) -> int:
+    """Peak picking on diameter scores: the best m, or 0 when none reaches ``min_score``."""
+    if not scores:
+        return 0
+    best_m = max(scores, key=scores.get)
+    return int(best_m) if scores[best_m] >= min_score else 0
+
+
+def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over_a=(0.15, 0.95),
+                   exclude=None, rng=None, min_height: float = 0.08) -> list:
+    """Refine m diameters near ``first_angle_deg + k 180/m``.
+
+    Per radial bin, the ridge's angular centroid within +-(45/m) deg of each ray (both rays of
+    a diameter) gives points; a line (not forced through the centre) is fitted to them with
+    RANSAC (``skimage.measure.LineModelND``, explicit rng) and weighted total least squares on
+    the inliers. ``exclude`` (polar bool) leaves out e.g. the circles' bands.
+    """
+    from skimage.measure import LineModelND, ransac
+
+    if m <= 0:
+        return []
+    rng = np.random.default_rng(0) if rng is None else rng
+    n_theta = polar.values.shape[0]
+    dth = 360.0 / n_theta
+    lo, hi = r_range_over_a
+    cols = np.nonzero((polar.r_over_a >= lo) & (polar.r_over_a < hi))[0]
+    r = polar.r_over_a[cols]
+    ok = polar.valid[:, cols] if exclude is None else (polar.valid & ~exclude)[:, cols]
+    vals = np.where(ok, polar.values[:, cols], np.nan)
+    half = max(2, int(round(min(45.0 / m, 30.0) / dth)))
+    out = []
+    for k in range(m):
+        a0 = float(np.mod(first_angle_deg + k * 180.0 / m, 180.0))
+        pts, wts, heights, measurable = [], [], [], 0
+        for ray in (a0, a0 + 180.0):
+            centre = ray
+            for _ in range(2):  # re-centre the window once on the measured ray
+                i0 = int(round(centre / dth))
+                idx = np.mod(np.arange(i0 - half, i0 + half + 1), n_theta)
+                win = vals[idx, :]                                   # (2 half + 1, n_cols)
+                good = np.isfinite(win).mean(axis=0) > 0.8
+                base = np.nanmin(np.where(np.isfinite(win), win, np.inf), axis=0)
+                wv = np.nan_to_num(win - base[None, :], nan=0.0)
+                wv = np.clip(wv, 0, None)
+                h = wv.max(axis=0)
+                offs = (np.arange(-half, half + 1) * dth)[:, None]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    cen = (wv * offs).sum(axis=0) / wv.sum(axis=0)
+                sel = good & (h > min_height) & np.isfinite(cen)
+                if sel.sum() >= 3:
+                    centre = i0 * dth + float(np.average(cen[sel], weights=h[sel]))
+            measurable += int(good.sum())
+            th = np.deg2rad(i0 * dth + cen[sel])
+            pts.append(np.column_stack([r[sel] * np.cos(th), r[sel] * np.sin(th)]))
+            wts.append(h[sel])
+            heights.append(h[good])
+        P = np.concatenate(pts)
+        Wt = np.concatenate(wts)
+        hh = np.concatenate(heights)
+        coverage = float((hh > min_height).sum() / max(measurable, 1))
+        if len(P) < 4:
+            out.append(NodalDiameter(angle_deg=a0, strength=float(np.mean(hh)) if len(hh) else 0.0,
+                                     coverage=coverage))
+            continue
+        inl = np.ones(len(P), bool)
+        if len(P) >= 8:
+            model, inl = ransac(P, LineModelND, min_samples=2, residual_threshold=0.02,
+                                max_trials=100, rng=rng)
+            if inl is None or inl.sum() < 4:
+                inl = np.ones(len(P), bool)
+        Q, w = P[inl], Wt[inl]
+        c = np.average(Q, axis=0, weights=w)
+        d = Q - c
+        M = (d * w[:, None]).T @ d
+        ang = 0.5 * np.arctan2(2 * M[0, 1], M[0, 0] - M[1, 1])
+        angle = float(np.mod(np.rad2deg(ang), 180.0))
+        # Keep the refined angle near the prior (a wild fit means a bad sector).
+        dev = (angle - a0 + 90.0) % 180.0 - 90.0
+        if abs(dev) > 0.5 * 90.0 / m:
+            angle = a0
+        nrm = np.array([-np.sin(ang), np.cos(ang)])
+        out.append(NodalDiameter(angle_deg=angle, strength=float(np.mean(Wt)), coverage=coverage,
+                                 offset_over_a=float(c @ nrm)))
+    out.sort(key=lambda d: d.angle_deg)
+    return out
+
+
+# ------------------------------------------------------------------------------- circles
+
+def radial_ridges(profile: np.ndarray, bin_over_a: float, *, window_over_a: float = 0.12):
+    """Detector: the radial profile minus its smooth floor (a grey opening wider than a sand
+    line), so nodal circles stand out as positive ridges. NaNs stay NaN."""
+    from scipy import ndimage
+
+    x = np.asarray(profile, float)
+    ok = np.isfinite(x)
+    if not ok.any():
+        return np.full_like(x, np.nan)
+    filled = np.interp(np.arange(len(x)), np.nonzero(ok)[0], x[ok])
+    size = max(3, int(round(window_over_a / bin_over_a)) | 1)
+    floor = ndimage.grey_opening(filled, size=size, mode="nearest")
+    floor = ndimage.uniform_filter1d(floor, size, mode="nearest")
+    floor = np.minimum(floor, filled)
+    out = filled - floor
+    out[~ok] = np.nan
+    return out
+
+
+def find_circles(r_over_a, ridge, *, r_range_over_a=(0.06, 0.96), min_height: float = 0.05,
+                 rel_height: float = 0.15, min_separation_over_a: float = 0.04):
+    """Peak picking on a ridge profile: list of (r_over_a, height, half_width_over_a), ascending.
+
+    Peaks must rise ``min_height`` (density units) and ``rel_height`` x the highest ridge; the
+    position is the centroid of the ridge above half its height (sub-bin).
+    """
+    from scipy.signal import find_peaks
+
+    r = np.asarray(r_over_a, float)
+    y = np.nan_to_num(np.asarray(ridge, float), nan=0.0)
+    dr = r[1] - r[0]
+    inside = (r >= r_range_over_a[0]) & (r <= r_range_over_a[1])
+    yy = y
+    if not inside.any() or yy[inside].max() <= 0:
+        return []
+    thr = max(min_height, rel_height * yy[inside].max())
+    # Peaks on the whole profile, kept when inside the range (a ridge cut by the range's end,
+    # e.g. sand against the rim, is no peak).
+    pk, prop = find_peaks(yy, prominence=thr, distance=max(1, int(min_separation_over_a / dr)),
+                          width=1, rel_height=0.5)
+    out = []
+    for i, p in enumerate(pk):
+        if not inside[p]:
+            continue
+        lo = int(np.floor(prop["left_ips"][i]))
+        hi = int(np.ceil(prop["right_ips"][i])) + 1
+        seg = yy[lo:hi] - 0.5 * yy[p]
+        seg = np.clip(seg, 0, None)
+        rc = float((seg * r[lo:hi]).sum() / seg.sum()) if seg.sum() > 0 else float(r[p])
+        out.append((rc, float(prop["prominences"][i]), 0.5 * float(prop["widths"][i]) * dr))
+    return out
+
+
+def refine_circle(polar: Polar, r_c: float, half_window_over_a: float, *, exclude=None,
+                  sector_deg: float = 3.0, min_height: float = 0.05, rng=None):
+    """Per-angle ridge positions around a circle candidate, then RANSAC circle and ellipse fits.
+
+    Returns a NodalCircle (radius from the circle fit when at least a quarter of the
+    circumference is seen, else the profile radius ``r_c``).
+    """
+    from skimage.measure import CircleModel, EllipseModel, ransac
+
+    rng = np.random.default_rng(0) if rng is None else rng
+    n_theta, n_r = polar.values.shape
+    r = polar.r_over_a
+    # The window stops where the plate area does (rim margin, bolt).
+    cols = np.nonzero((np.abs(r - r_c) <= half_window_over_a) & (polar.valid.mean(axis=0) > 0.5))[0]
+    if len(cols) < 3:
+        return NodalCircle(r_c, float("nan"), 0.0, (0.0, 0.0), 0.0, 0.0, r_c)
+    ok = polar.valid[:, cols] if exclude is None else (polar.valid & ~exclude)[:, cols]
+    per = max(1, int(round(sector_deg * n_theta / 360.0)))
+    ns = n_theta // per
+    v = np.where(ok, polar.values[:, cols], 0.0)[: ns * per].reshape(ns, per, len(cols))
+    n = ok[: ns * per].reshape(ns, per, len(cols)).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sv = v.sum(axis=1) / n                                     # (ns, n_cols)
+    good = (n >= 0.5 * per).all(axis=1)
+    sv = np.where(good[:, None], sv, 0.0)
+    # local floor: the lower of the window's two ends (a ridge rises above both)
+    base = np.minimum(np.minimum(sv[:, :2].mean(axis=1), sv[:, -2:].mean(axis=1)), sv.min(axis=1))
+    h = sv - base[:, None]
+    hmax = np.nanmax(np.where(good[:, None], h, -np.inf), axis=1)
+    seg = np.clip(h - 0.5 * hmax[:, None], 0, None)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rr = (seg * r[cols][None, :]).sum(axis=1) / seg.sum(axis=1)
+    arg = np.nanargmax(np.where(good[:, None], h, -np.inf), axis=1)
+    interior = (arg > 0) & (arg < len(cols) - 1)
+    hit = good & (hmax > min_height) & interior & np.isfinite(rr)
+    n_good = int(good.sum())
+    coverage = float(hit.sum() / max(n_good, 1))
+    strength = float(np.nanmedian(hmax[good])) if n_good else 0.0
+    th = np.deg2rad((np.arange(ns) + 0.5) * per * 360.0 / n_theta - 0.5 * 360.0 / n_theta)
+    xy = np.column_stack([rr * np.cos(th), rr * np.sin(th)])[hit]
+    result = NodalCircle(radius_over_a=r_c, radius_std_over_a=float("nan"), ellipticity=0.0,
+                         center_offset_over_a=(0.0, 0.0), coverage=coverage, strength=strength,
+                         profile_radius_over_a=r_c)
+    if len(xy) < max(8, 0.25 * ns):
+        return result
+    model, inl = ransac(xy, CircleModel, min_samples=3, residual_threshold=0.012,
+                        max_trials=100, rng=rng)
+    if model is None or inl is None or inl.sum() < 6:
+        return result
+    q = xy[inl]
+    cm = CircleModel.from_estimate(q)
+    if not cm:
+        return result
+    (x0, y0), rad = cm.center, cm.radius
+    if abs(rad - r_c) > half_window_over_a or np.hypot(x0, y0) > 0.5 * half_window_over_a + 0.02:
+        return result
+    res = cm.residuals(q)
+    result.radius_over_a = float(rad)
+    result.radius_std_over_a = float(np.std(res))
+    result.center_offset_over_a = (float(x0), float(y0))
+    if len(q) >= 12 and coverage >= 0.5:
+        em = EllipseModel.from_estimate(q)
+        if em:
+            ax = sorted(em.axis_lengths)
+            if ax[1] > 0 and abs(0.5 * (ax[0] + ax[1]) - rad) < 0.05:
+                result.ellipticity = float(1.0 - ax[0] / ax[1])
+    return result
+
+
+# ------------------------------------------------------------------------------- measure
+
+def nodal_evidence(sand) -> np.ndarray:
+    """The map whose ridges are the nodal lines: the sand density for heavy sand on the nodes;
+    for light powder on the antinodes, the valleys between the mounds: 1 - sqrt(density) (the
+    root makes the flat-bottomed valleys between steep mounds more V-shaped), 0 off the plate."""
+    if sand.particles != "antinodes":
+        return sand.density
+    e = 1.0 - np.sqrt(np.clip(sand.density, 0, 1))
+    e[~sand.plate_mask] = 0
+    return e.astype(np.float32)
+
+
+def _rim_is_nodal(sand, floor: float, line_level: float, details: dict):
+    """Sand against the rim (a clamped or supported edge) or none (a free edge), from the
+    density in the outer rings that segmentation keeps even inside its rim margin. None when
+    unclear or unmeasured."""
+    rp = sand.details.get("rim_profile")
+    if rp is None:
+        return None
+    r, d = rp
+    if sand.particles == "antinodes":
+        d = 1.0 - np.sqrt(np.clip(d, 0, 1))
+    # Sand against an edge fills a band about a line width wide; the last percent is left out,
+    # where a bevel, a highlight or a slightly wrong rim radius would pose as sand.
+    band = np.isfinite(d) & (r > 0.965) & (r < 0.985)
+    inner = np.isfinite(d) & (r > 0.93) & (r < 0.955)
+    if not band.any() or not inner.any():
+        return None
+    level = float(np.mean(d[band]))
+    score = (level - floor) / max(line_level - floor, 1e-6)
+    rising = level > float(np.mean(d[inner]))
+    details["rim_score"] = score
+    if score > 0.15 and rising:
+        return True
+    if score < 0.07:
+        return False
+    return None
+
+
+def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> NodalGeometry:
+    """Nodal circles, diameters, rim and centre from a SandMask (segment.segment).
+
+    center_px / radius_px: plate centre and rim radius in the top view's px (those given to
+    segment). Returns a NodalGeometry, falsy with a reason when there is no sand or no pattern.
+    """
+    rng = np.random.default_rng(0) if rng is None else rng
+    if not sand:
+        return NodalGeometry(ok=False, reason=sand.reason or "no sand", particles=sand.particles)
+    R = float(radius_px)
+    E = nodal_evidence(sand)
+    pol = polar_warp(E, center_px, R, valid=sand.plate_mask)
+    r = pol.r_over_a
+    dr = float(r[1] - r[0])
+    details: dict = {}
+    width = float(np.clip(sand.details.get("width_over_a", 0.04), 0.015, 0.12))
+    details["line_width_over_a"] = width
+    valid_r = pol.valid.mean(axis=0) > 0.3
+    r_in = float(r[valid_r][0]) if valid_r.any() else 0.0
+    r_out = float(r[valid_r][-1]) if valid_r.any() else 0.0
+
+    # 1. preliminary circles from the median profile (diameters barely touch a median)
+    _, med = radial_profile(pol, statistic="median")
+    ridge0 = radial_ridges(med, dr)
+    pre = find_circles(r, ridge0, r_range_over_a=(max(0.1, r_in + 0.03), min(0.96, r_out - 2 * dr)))
+    circle_band = np.zeros(pol.values.shape, bool)
+    for rc, _, hw in pre:
+        circle_band[:, np.abs(r - rc) < max(hw * 2.0, width)] = True
+
+    # 2. number of diameters and orientation from annuli clear of the centre and the circles
+    r_lo = max(0.12, r_in + 0.03)
+    edges = np.linspace(r_lo, min(0.95, r_out), 5)
+    profs, wts = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        th, ap = angular_profile(pol, r_range_over_a=(a, b), exclude=circle_band)
+        if np.isfinite(ap).mean() > 0.5:
+            profs.append(ap)
+    if not profs:
+        return NodalGeometry(ok=False, reason="no measurable annulus on the plate",
+                             particles=sand.particles)
+    profs = np.array(profs)
+    scores, first_angles, per, purity = diameter_scores(profs, max_m=max_m)
+    best = max(scores.values()) if scores else 0.0
+    m_scores = {0: float(np.clip(1.0 - best / 0.6, 0.0, 1.0))}
+    m_scores.update(scores)
+    m = pick_m(scores)
+    details.update(angular_scores_per_annulus=per, annuli_over_a=edges)
+
+    # 3. diameters, refined line by line (lines merge near the centre: start where they part)
+    diameters = []
+    phi = None
+    if m > 0:
+        r_d = max(r_lo, 2.0 * width * m / np.pi)
+        diameters = find_diameters(pol, m, first_angles[m], r_range_over_a=(r_d, min(0.96, r_out)),
+                                   exclude=circle_band, rng=rng)
+        ang = np.array([d.angle_deg for d in diameters])
+        # orientation: the circular mean of the lines on the m-fold circle, minus 90/m
+        z = np.exp(1j * np.deg2rad(ang) * 2 * m).mean()
+        line0 = np.rad2deg(np.angle(z)) / (2 * m)
+        phi = float(np.mod(line0 - 90.0 / m, 180.0 / m))
+
+    # 4. circles on the profile with the diameters left out
+    excl = line_exclusion(pol, [d.angle_deg for d in diameters], 1.2 * width) if diameters else None
+    _, prof = radial_profile(pol, exclude=excl)
+    ridge = radial_ridges(prof, dr)
+    cand = find_circles(r, ridge, r_range_over_a=(max(0.1, r_in + 0.03), min(0.96, r_out - 2 * dr)))
+    circles = []
+    for i, (rc, hgt, hw) in enumerate(cand):
+        gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
+        win = min(0.06, 0.5 * min(gaps)) if gaps else 0.06
+        win = max(win, 1.5 * hw, 3 * dr)
+        c = refine_circle(pol, rc, win, exclude=excl, rng=rng)
+        c.strength = max(c.strength, 0.0)
+        if c.coverage >= 0.3 and c.radius_over_a < 0.965:   # beyond: sand against the rim
+            circles.append(c)
+    circles.sort(key=lambda c: c.radius_over_a)
+
+    # 5. rim and centre
+    fin = prof[np.isfinite(prof) & (r > 0.3)]
+    floor = float(np.percentile(fin, 25)) if len(fin) else 0.0
+    lines = sand.mask if sand.particles != "antinodes" else (sand.plate_mask & ~sand.mask)
+    line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
+    rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
+    # A ring just beyond a line width from the centre (or the bolt): a single line through the
+    # centre covers few of its angles, a blob all of them.
+    c0 = r_in + max(0.02, width)
+    c_sel = (r >= c0) & (r < c0 + 0.04) & np.isfinite(med)
+    centre_blob = False
+    if c_sel.any() and r_in < 0.12:
+        cl = float(np.mean(med[c_sel]))
+        details["centre_score"] = (cl - floor) / max(line_level - floor, 1e-6)
+        centre_blob = bool(details["centre_score"] > 0.25)
+
+    ap_all = angular_profile(pol, r_range_over_a=(r_lo, min(0.95, r_out)),
+                             exclude=circle_band)
+    ok = bool(circles or diameters or rim_is_nodal)
+    return NodalGeometry(
+        ok=ok, reason=None if ok else "no nodal lines found in the sand",
+        circles=circles, diameters=diameters, m=m, phi_deg=phi, m_scores=m_scores,
+        rim_is_nodal=rim_is_nodal, centre_blob=centre_blob,
+        radial_profile=np.vstack([r, prof]), angular_profile=np.vstack(ap_all),
+        particles=sand.particles, details=details,
+        angular_purity=purity.get(m) if m > 0 else None)

@@ -1,0 +1,164 @@
+"""Geometry: polar warp, diameter scores, circles/diameters on test-bed and rendered top views."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chladni_vision.geometry import (NodalGeometry, diameter_scores, measure, pick_m, polar_warp,
+                                     radial_profile)
+from chladni_vision.segment import segment
+from sandbed import sand_top_view
+
+
+def _angle_errors(got, truth):
+    got = np.asarray(got, float)
+    return [float(np.min(np.abs((got - a + 90.0) % 180.0 - 90.0))) for a in truth]
+
+
+def test_polar_warp_convention():
+    img = np.zeros((201, 201), np.float32)
+    img[100, 160] = 1.0          # r = 60 px at 0 deg
+    img[130, 100] = 2.0          # r = 30 px at 90 deg (y down)
+    p = polar_warp(img, (100.0, 100.0), 100.0, n_r=100, n_theta=360)
+    i, j = np.unravel_index(np.argmax(p.values == p.values.max()), p.values.shape)
+    assert (p.theta_deg[i], p.r_over_a[j]) == (90.0, 0.3)
+    row0 = p.values[0]
+    assert abs(p.r_over_a[int(np.argmax(row0))] - 0.6) < 1e-9
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 6, 8])
+def test_diameter_scores_pick_the_comb(m):
+    rng = np.random.default_rng(m)
+    th = np.arange(720) * 0.5
+    first = 7.3 % (180.0 / m)
+    prof = []
+    for width in (1.5, 3.0, 5.0):      # three annuli, lines wider toward the centre
+        d = np.min([np.abs((th - (first + k * 180.0 / m) + 180) % 360 - 180) for k in range(2 * m)],
+                   axis=0)
+        prof.append(np.exp(-0.5 * (d / width) ** 2) + rng.normal(0, 0.15, th.size))
+    scores, angles, per, purity = diameter_scores(np.array(prof))
+    assert pick_m(scores) == m
+    assert abs((angles[m] - first + 90 / m) % (180 / m) - 90 / m) < 0.5
+    assert scores[m] > 0.7 and purity[m] > 0.5
+
+
+def test_diameter_scores_on_noise_pick_nothing():
+    rng = np.random.default_rng(1)
+    scores, *_ = diameter_scores(rng.normal(0, 1, (4, 720)))
+    assert pick_m(scores) == 0
+
+
+MODES = [("clamped-membrane", 0, 3, 0.0), ("clamped-membrane", 2, 3, 10.0),
+         ("clamped-membrane", 5, 2, 33.0), ("free-plate", 3, 1, 7.0),
+         ("clamped-plate", 1, 2, 100.0), ("simply-supported-plate", 6, 3, 3.0),
+         ("free-membrane", 4, 2, 21.0), ("centre-held-plate", 2, 2, 50.0)]
+
+
+@pytest.mark.parametrize("model,m,n,phi", MODES)
+def test_modes_on_the_test_bed(model, m, n, phi):
+    img, c, R, truth = sand_top_view(model, m, n, phi, size=480, seed=m + 10 * n)
+    g = measure(segment(img, c, R), c, R)
+    assert isinstance(g, NodalGeometry) and g
+    assert g.m == m
+    assert len(g.circles) == len(truth["circles"])
+    err = np.abs(np.array(g.circle_radii_over_a) - truth["circles"])
+    assert np.all(err < 0.005), err
+    if m:
+        assert max(_angle_errors(g.diameter_angles_deg, truth["diameters"])) < 1.0
+        assert g.phi_deg is not None and 0 <= g.phi_deg < 180.0 / m
+        assert g.m_scores[m] == max(g.m_scores.values())
+    for c_ in g.circles:
+        assert c_.coverage > 0.8 and c_.ellipticity < 0.02
+        assert np.hypot(*c_.center_offset_over_a) < 0.005
+    rim = truth["mode"].model in ("clamped-membrane", "clamped-plate", "simply-supported-plate")
+    assert g.rim_is_nodal is rim
+    assert g.centre_blob is (m >= 2)
+
+
+def test_centre_offset_and_ellipticity_are_measured():
+    # The plate centre given 6 px off: every circle's fitted centre shows the offset.
+    img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=480, seed=3)
+    c_wrong = (c[0] + 6.0, c[1] - 4.0)
+    g = measure(segment(img, c_wrong, R), c_wrong, R)
+    assert len(g.circles) == 2
+    for circ, r_true in zip(g.circles, truth["circles"]):
+        dx, dy = circ.center_offset_over_a
+        assert abs(dx * R + 6.0) < 1.0 and abs(dy * R - 4.0) < 1.0
+        assert abs(circ.radius_over_a - r_true) < 0.004
+    # Stretch x by 4 %: the circles become ellipses with 1 - b/a = 0.038.
+    import cv2
+    H, W = img.shape
+    wide = cv2.resize(img, (int(round(W * 1.04)), H), interpolation=cv2.INTER_LINEAR)
+    cw = ((c[0] + 0.5) * wide.shape[1] / W - 0.5, c[1])
+    g = measure(segment(wide, cw, R * 1.02), cw, R * 1.02)
+    assert [abs(x.ellipticity - 0.0385) < 0.01 for x in g.circles] == [True, True]
+
+
+def test_partly_covered_circle_reports_its_coverage():
+    img, c, R, truth = sand_top_view("clamped-membrane", 0, 2, 0.0, size=480, seed=5)
+    H, W = img.shape
+    yy, xx = np.mgrid[:H, :W]
+    ang = np.degrees(np.arctan2(yy - c[1], xx - c[0])) % 360
+    img = img.copy()
+    img[(ang > 30) & (ang < 120)] = np.median(img)   # a quarter of the plate swept clean
+    g = measure(segment(img, c, R), c, R)
+    assert len(g.circles) == 1
+    assert abs(g.circles[0].coverage - 0.75) < 0.08
+    assert abs(g.circles[0].radius_over_a - truth["circles"][0]) < 0.004
+
+
+def test_radial_profile_peaks_at_the_circles():
+    img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=2)
+    sm = segment(img, c, R)
+    r, prof = radial_profile(sm.density, c, R, valid=sm.plate_mask)
+    for rc in truth["circles"]:
+        near = np.abs(r - rc) < 0.01
+        far = (np.abs(r - rc) > 0.08) & (np.abs(r - rc) < 0.12)
+        assert np.nanmax(prof[near]) > 3 * np.nanmean(prof[far])
+
+
+def test_no_sand_gives_a_falsy_geometry():
+    from chladni_vision.segment import SandMask
+    z = np.zeros((50, 50), np.float32)
+    sm = SandMask(ok=False, reason="no sand", density=z, mask=z > 0, plate_mask=z == 0,
+                  particles="nodes", coverage=0.0)
+    g = measure(sm, (25.0, 25.0), 20.0)
+    assert not g and g.reason == "no sand"
+
+
+# ---------------------------------------------------------------- renderer, rectified by truth
+
+def _rendered_top_view(scene, seed, radius_px=300):
+    import cv2
+
+    from chladni_vision.rectify import Rectification, top_view
+    from chladni_vision.synthetic import render
+
+    r = render(scene, seed=seed)
+    H = np.asarray(r.truth["H_img_from_plate"], float)
+    rect = Rectification(ok=True, method="markers", H_plate_from_img=np.linalg.inv(H),
+                         camera=r.camera, radius_mm=r.scene.radius_mm)
+    grey = cv2.cvtColor(r.decoded(), cv2.COLOR_BGR2GRAY)
+    return top_view(grey, rect, radius_px=radius_px), r.truth
+
+
+RENDERED = [dict(model="clamped-membrane", m=2, n=3, phi_deg=10.0),
+            dict(model="free-plate", m=4, n=1, phi_deg=20.0, pose=dict(tilt_deg=25.0)),
+            dict(model="simply-supported-plate", m=1, n=3, phi_deg=70.0)]
+
+
+@pytest.mark.parametrize("i", range(len(RENDERED)))
+def test_rendered_photos(i):
+    from chladni_vision.synthetic import Pose, Scene, default_camera
+
+    kw = dict(RENDERED[i])
+    pose = Pose(**kw.pop("pose", {}))
+    scene = Scene(camera=default_camera((1600, 1200)), pose=pose, **kw)
+    tv, truth = _rendered_top_view(scene, seed=i)
+    g = measure(segment(tv.image, tv.center_px, tv.radius_px), tv.center_px, tv.radius_px)
+    assert g.m == truth["nodal_diameters"]
+    assert len(g.circles) == truth["nodal_circles"]
+    err = np.abs(np.array(g.circle_radii_over_a) - truth["circle_radii_over_a"])
+    assert np.all(err < 0.006), err
+    assert max(_angle_errors(g.diameter_angles_deg, truth["diameter_angles_deg"])) < 1.5
+    assert g.rim_is_nodal is truth["mode"]["rim_is_nodal"]

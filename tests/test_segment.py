@@ -1,0 +1,149 @@
+"""Segmentation: sand density/mask on top views, polarity, robustness, real photos."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chladni_vision import physics
+from chladni_vision.segment import SandMask, plate_mask, segment, to_grey
+from sandbed import sand_top_view
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "real" / "square-plate-photos"
+
+
+def _nodal_distance(mode, phi_deg, shape, center, R):
+    """Distance (over a) to the true nodal set (diameters and circles) at every pixel."""
+    H, W = shape
+    yy, xx = np.mgrid[:H, :W]
+    x, y = (xx - center[0]) / R, (yy - center[1]) / R
+    r = np.hypot(x, y)
+    d = np.full(shape, np.inf)
+    for rc in mode.circle_radii_over_a:
+        d = np.minimum(d, np.abs(r - rc))
+    for a in physics.diameter_angles_deg(mode.m, phi_deg):
+        t = np.deg2rad(a)
+        d = np.minimum(d, np.abs(x * np.sin(t) - y * np.cos(t)))
+    return d, r
+
+
+def _precision_recall(sm, truth, center, R, width):
+    d, r = _nodal_distance(truth["mode"], truth["phi"], sm.mask.shape, center, R)
+    inside = sm.plate_mask & (r > 0.15)
+    near = (d < width) & inside
+    m = sm.mask & inside
+    precision = (m & near).sum() / max(m.sum(), 1)
+    recall = (m & (d < 0.3 * width)).sum() / max(((d < 0.3 * width) & inside).sum(), 1)
+    return precision, recall
+
+
+CASES = {
+    "white-on-black": dict(),
+    "dark-on-light": dict(plate_level=200.0, sand_level=40.0, seed=2),
+    "sparse-grains": dict(n_grains=4000, stray=0.02, seed=3),
+    "uneven-light": dict(vignetting=0.6, gradient=0.8, seed=4),
+    "strong-noise-jpeg": dict(noise=12.0, jpeg_quality=60, seed=5),
+    "wide-lines": dict(line_width_over_a=0.07, n_grains=50000, seed=6),
+    "broad-glare": dict(glare=1.5, seed=7),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_mask_follows_the_nodal_lines(case):
+    kw = CASES[case]
+    width = kw.get("line_width_over_a", 0.03)
+    img, c, R, truth = sand_top_view("clamped-membrane", 3, 3, 17.0, size=420, **kw)
+    truth["phi"] = 17.0
+    sm = segment(img, c, R)
+    assert sm and sm.particles == "nodes"
+    assert sm.density.shape == img.shape[:2] and sm.density.dtype == np.float32
+    assert 0.0 <= sm.density.min() and sm.density.max() <= 1.0
+    assert not sm.mask[~sm.plate_mask].any()
+    precision, recall = _precision_recall(sm, truth, c, R, width)
+    assert precision > 0.8, f"{case}: {precision:.2f} of the mask lies off the nodal lines"
+    assert recall > 0.6, f"{case}: only {recall:.2f} of the nodal lines' cores are in the mask"
+    assert 0.02 < sm.coverage < 0.45
+
+
+def test_coloured_sand_of_the_plate_brightness_needs_colour():
+    # Red sand on a grey-green plate of the same luminance: grey shows nothing, colour does.
+    plate_bgr, sand_bgr = (90.0, 120.0, 110.0), (40.0, 60.0, 210.0)
+    img, c, R, truth = sand_top_view("clamped-membrane", 2, 2, 5.0, size=400,
+                                     colour=(plate_bgr, sand_bgr), seed=8)
+    truth["phi"] = 5.0
+    sm = segment(img, c, R)
+    assert sm and sm.particles == "nodes"
+    precision, recall = _precision_recall(sm, truth, c, R, 0.03)
+    assert precision > 0.8 and recall > 0.6
+    g = to_grey(img)
+    assert g.shape == img.shape[:2] and g.dtype == np.float32
+
+
+@pytest.mark.parametrize("model,m,n", [
+    pytest.param("clamped-membrane", 1, 2, marks=pytest.mark.xfail(
+        reason="open: four mounds in two arcs read as thick lines (polarity from shape)")),
+    ("clamped-membrane", 0, 2), ("free-plate", 2, 1), ("clamped-plate", 3, 2)])
+def test_polarity_nodes_and_antinodes(model, m, n):
+    nodes = segment(*sand_top_view(model, m, n, 12.0, size=400, seed=9)[:3])
+    anti = segment(*sand_top_view(model, m, n, 12.0, size=400, particles="antinodes",
+                                  n_grains=60000, seed=9)[:3])
+    assert nodes.particles == "nodes"
+    assert anti.particles == "antinodes"
+
+
+def test_empty_plate_is_falsy_with_a_reason():
+    rng = np.random.default_rng(0)
+    size, R = 300, 120.0
+    yy, xx = np.mgrid[:size, :size]
+    img = 60 + 20 * (xx / size) + rng.normal(0, 3, (size, size))
+    sm = segment(np.clip(img, 0, 255).astype(np.uint8), ((size - 1) / 2, (size - 1) / 2), R)
+    assert isinstance(sm, SandMask)
+    assert not sm and sm.reason and sm.status == "no_pattern"
+    assert sm.coverage == 0.0 and not sm.mask.any()
+
+
+def test_plate_mask_rim_and_bolt():
+    pm = plate_mask((201, 201), (100.0, 100.0), 100.0, rim_margin=0.1, bolt_radius_over_a=0.2)
+    assert pm[100, 100 + 50] and not pm[100, 100 + 95] and not pm[100, 100 + 15]
+    # area within 1 % of the annulus 0.2 < r < 0.9
+    assert abs(pm.sum() - np.pi * (90 ** 2 - 20 ** 2)) < 0.01 * np.pi * 90 ** 2
+
+
+@pytest.mark.parametrize("kwargs,word", [
+    (dict(top_image=np.zeros((5, 5))), "top_image"),
+    (dict(top_image=np.zeros((50, 50, 2))), "top_image"),
+    (dict(center_px=(1.0,)), "center_px"),
+    (dict(center_px=(np.nan, 2.0)), "center_px"),
+    (dict(radius_px=-3.0), "radius_px"),
+    (dict(rim_margin=0.7), "rim_margin"),
+    (dict(particles="dust"), "particles"),
+])
+def test_bad_input_names_the_parameter(kwargs, word):
+    args = dict(top_image=np.zeros((64, 64), np.uint8), center_px=(32.0, 32.0), radius_px=30.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=word):
+        segment(args.pop("top_image"), args.pop("center_px"), args.pop("radius_px"), **args)
+
+
+@pytest.mark.real
+@pytest.mark.skipif(not REAL.is_dir(), reason="real photos not available")
+@pytest.mark.parametrize("i", range(1, 11))
+def test_real_square_plate_photos(i, tmp_path_factory):
+    import cv2
+
+    path = REAL / f"data_{i}.jpg"
+    if not path.exists():
+        pytest.skip(f"{path} missing")
+    img = cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_2)
+    h, w = img.shape
+    sm = segment(img, ((w - 1) / 2, (h - 1) / 2), w / 2, rim_margin=0.0)
+    assert sm and sm.particles == "nodes"
+    # white sand on black steel: sparse lines, the mask on the bright grains
+    assert 0.03 < sm.coverage < 0.35
+    grey = img.astype(float)
+    on, off = grey[sm.mask].mean(), grey[sm.plate_mask & ~sm.mask].mean()
+    assert on > off + 20
+    out = Path("/tmp") / "chladni-segment-real"
+    out.mkdir(exist_ok=True)
+    cv2.imwrite(str(out / f"data_{i}_mask.png"), np.hstack([img, (sm.mask * 255).astype(np.uint8)]))
