@@ -1,8 +1,9 @@
 """Rim path (and tags) on photos from the project's renderer (chladni_vision.synthetic).
 
-Accuracy targets (issue 3): rim-based within 1 mm and 0.5 % up to 30 deg of tilt. Measured
-here for plates (no clamp ring). Clamped membranes with a clamp ring are not at target yet
-(see docs/rectification.md, "Open"), so they are not asserted here.
+Accuracy targets (issue 3): rim-based within 1 mm and 0.5 % up to 30 deg of tilt, for plates
+and for clamped membranes in a clamp ring (whose rim is the ring's INNER edge), with and
+without a camera file; tags within 0.3 mm and 0.2 %; a ChArUco board rig; non-circular plates
+refused quickly.
 """
 from __future__ import annotations
 
@@ -15,10 +16,10 @@ from chladni_vision.rectify import find_rim, rectify, rectify_markers, rectify_r
 from chladni_vision.rectify._core import apply_h, distort_px  # noqa: E402
 
 
-def _render(model, m, n, tilt, rig=None, seed=0, size=(1200, 900)):
+def _render(model, m, n, tilt, rig=None, seed=0, size=(1200, 900), **kw):
     cam = synthetic.default_camera(size)
     sc = synthetic.Scene(model=model, m=m, n=n, camera=cam, rig=rig,
-                         pose=synthetic.Pose(tilt_deg=tilt, tilt_azimuth_deg=35, roll_deg=7))
+                         pose=synthetic.Pose(tilt_deg=tilt, tilt_azimuth_deg=35, roll_deg=7), **kw)
     return synthetic.render(sc, seed=seed)
 
 
@@ -84,3 +85,93 @@ def test_square_plate_rig_needs_markers():
     rect = rectify(np.full((64, 64), 128, np.uint8),
                    {"plate": {"shape": "square", "width_mm": 240.0}})
     assert not rect and rect.reason.startswith("not circular")
+
+
+@pytest.mark.parametrize("tilt,seed,with_camera", [(0, 1, True), (15, 2, True), (30, 3, True),
+                                                   (20, 1, False), (30, 2, False)])
+def test_clamped_membrane_rim_is_the_rings_inner_edge(tilt, seed, with_camera):
+    """The skin begins at the clamp ring's inner edge: that is the rim, not the ring's outside
+    (10 % larger here), even with sand piled against it and bolts in the ring."""
+    r = _render("clamped-membrane", 2, 2, tilt, seed=seed)
+    rect = rectify_rim(r.decoded(), r.camera if with_camera else None, radius_mm=150.0)
+    assert rect, rect.reason
+    assert "ring_outer_px" in rect.details           # the ring was seen as a ring
+    c_err, r_err = _errors(r, rect)
+    # mm, % (targets). Without a camera the focal length is assumed (f = max(w, h) against the
+    # truth's 0.95 w) unless the ring constrains it: up to ~1.3 mm at 30 deg (docs).
+    assert c_err < (1.0 if with_camera else 1.5) and abs(r_err) < 0.5
+    if tilt >= 15:
+        # The ring's outer edge is a concentric circle: it decides the pose, no guess needed.
+        assert rect.details["pose_choice"] == "concentric circles"
+        assert rect.details["pose_ambiguous"] is False
+        assert abs(rect.details["tilt_deg"] - tilt) < 1.0
+        if not with_camera and rect.details["focal_source"] == "clamp ring":
+            assert abs(rect.details["focal_px"] / (0.95 * 1200) - 1) < 0.1   # truth: 0.95 w
+
+
+def test_rim_pose_guess_is_reported_as_ambiguous():
+    """A bare plate gives no concentric evidence: the pose rests on the photographer's aim."""
+    r = _render("free-plate", 2, 1, 20, seed=4)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and rect.details["pose_choice"] == "optical axis nearest the plate centre"
+    assert rect.details["pose_ambiguous"] is True and rect.details["alternative_center_shift"] > 10.0
+
+
+def test_rectangular_membrane_is_not_circular():
+    import time
+
+    r = _render("rectangular-membrane", 1, 3, 20, seed=2, mix_deg=45.0)
+    grey = r.decoded()
+    t0 = time.perf_counter()
+    fit = find_rim(grey)
+    elapsed = time.perf_counter() - t0
+    assert not fit and fit.reason.startswith("not circular")
+    assert elapsed < 1.0   # ~50 ms
+    rect = rectify(grey)
+    assert not rect and "not circular" in rect.reason
+
+
+def test_find_rim_on_a_12mp_photo_is_fast_and_consistent():
+    """Search on a reduced copy, refinement along normals at full resolution: 12 MP costs ~0.1 s."""
+    import time
+
+    import cv2
+
+    r = _render("clamped-membrane", 2, 2, 20, seed=3)
+    small = cv2.cvtColor(r.decoded(), cv2.COLOR_BGR2GRAY)
+    big = cv2.resize(small, (4000, 3000), interpolation=cv2.INTER_CUBIC)
+    find_rim(big)  # warm-up (OpenCV's first calls)
+    t0 = time.perf_counter()
+    fit = find_rim(big)
+    elapsed = time.perf_counter() - t0
+    ref = find_rim(small)
+    assert fit and ref
+    s = 4000 / 1200
+    e, e0 = fit.ellipse, ref.ellipse
+    assert np.hypot(e[0] - ((e0[0] + 0.5) * s - 0.5), e[1] - ((e0[1] + 0.5) * s - 0.5)) < 1.0 * s   # px
+    assert abs(e[2] / (e0[2] * s) - 1) < 0.002 and abs(e[3] / (e0[3] * s) - 1) < 0.002
+    assert elapsed < 1.0   # ~0.1 s alone on 2 cores; generous for a shared CI machine
+
+
+@pytest.mark.parametrize("with_tags", [False, True])
+def test_charuco_board_rig(with_tags):
+    """A ChArUco board in the plate plane beside the plate: the board alone rectifies (extrapolated
+    over ~2 board widths to the plate centre), and with tags it joins their homography."""
+    from chladni_vision.formats import Board
+
+    board = Board(6, 4, 40.0, 30.0, "DICT_4X4_50", False)
+    rig = synthetic.default_rig(150.0, n_tags=4 if with_tags else 0, board=board)
+    r = _render("free-plate", 2, 1, 20, rig=rig, seed=6)
+    rect = rectify(r.decoded(), r.rig, r.camera)
+    assert rect, rect.reason
+    assert rect.details["board_corners"] >= 12
+    tb = r.truth["board"]
+    on_board = rect.plate_from_img(np.array(tb["corners_px"]))
+    assert np.abs(on_board - np.array(tb["corners_mm"])).max() < 0.3     # mm, on the board
+    c_err, r_err = _errors(r, rect)
+    if with_tags:
+        assert rect.method == "markers" and rect.markers_used == 4
+        assert c_err < 0.3 and abs(r_err) < 0.2
+    else:
+        assert rect.method == "board" and rect.residual_mm < 0.2
+        assert c_err < 3.0 and abs(r_err) < 1.5     # extrapolated: see docs/rectification.md

@@ -1,22 +1,29 @@
 """Rim path: find the plate's rim (an ellipse in the photo) and rectify it to a circle.
 
-find_rim: on a reduced, median-filtered image (sand grains vanish, the rim stays) Canny edges
-are traced into contours; every long contour that is an elliptic arc proposes an ellipse, which
-then gathers all edge points near it whose gradient is normal to it (a few grow-and-refit
-rounds). Candidates are scored by the fraction of their perimeter the edges cover and by
-polarity consistency; a candidate must also be a STEP between two regions (plate vs
-surroundings), not a ridge (a sand line has the same darkness on both sides). The rim is the
-largest credible candidate; if a concentric inner candidate bounds a uniform band that differs
-from what it encloses, that band is a clamp ring and the inner edge is the rim (a membrane's
-vibrating edge). The chosen ellipse is refined at full resolution along its normals and fitted
-robustly (RANSAC with an explicit seed, then trimmed least squares).
+find_rim works on a reduced, median-filtered copy (sand grains vanish, the rim stays; about
+640 px on the long side, so a 24 MP photo costs little more than a 1 MP one). Canny edges are
+split at junctions into arcs; single long arcs and pairs of arcs propose ellipses, each grown
+over the edge pixels met along its normals whose gradient is normal to it. Candidates are scored
+by the fraction of their perimeter the edges cover and by polarity consistency, and must be a
+STEP between two regions (a sand line is equally dark on both sides). The rim is the largest
+strong candidate.
 
-rectify_rim: the rim's conic and the camera give the plane's orientation (conic.circle_poses);
-of its two solutions, the one that also makes the other concentric circles found (ring edges,
-bolt, sand circles) concentric circles is taken; without such evidence, the one whose optical
-axis meets the plate nearest its centre (the photographer aimed at the plate), reported as
-ambiguous in ``details``. Without a camera file a pinhole with f = max(w, h) and the principal
-point at the image centre is assumed (docs/rectification.md gives the error this implies).
+Clamp rings (membranes): the vibrating skin begins at the ring's INNER edge. Radial profiles
+are read inward from the chosen outer edge; where a uniform band (the ring's level at each
+angle) ends at a consistent, concentric radius and the inside stays different from the band,
+that end is the rim. The first departure from the band is taken, not the strongest edge, so
+sand piled against the ring (bright) or a dark skin both end the band at the ring's edge.
+The chosen ellipse is then refined at full resolution along its normals (profiles sampled
+directly, no full-image filtering) and fitted robustly (RANSAC with an explicit seed, then
+trimmed least squares).
+
+rectify_rim: the rim's conic and the camera give the plane's orientation (conic.circle_poses).
+Of its two solutions, the one that also makes a crisp concentric circle (the ring's outer
+edge) concentric is taken; without such evidence, the one whose optical axis meets the plate
+nearest its centre (the photographer aimed at the plate), reported as ambiguous in
+``details``. Without a camera file a pinhole with the principal point at the image centre is
+assumed; its focal length is estimated from the two edges of a clamp ring when there is one,
+else f = max(w, h) (docs/rectification.md gives the error this implies).
 """
 from __future__ import annotations
 
@@ -26,11 +33,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import Camera
-from ._core import Rectification, as_grey8, camera_for, failed, finish, undistort_px
-from .conic import circle_poses, conic_from_ellipse, ellipse_distance, ellipse_from_conic, fit_conic
+from ._core import Rectification, apply_h, as_grey8, camera_for, failed, finish, undistort_px
+from .conic import circle_poses, ellipse_distance, ellipse_from_conic, fit_conic
 
-_MAX_SIDE = 800          # px: long side of the reduced image for the search
-_N_BINS = 90             # angular bins for the coverage of a candidate
+_MAX_SIDE = 640          # px: long side of the reduced image for the search
 _MIN_COVERAGE = 0.55     # fraction of the visible perimeter with edge support, to be credible
 _MIN_AXIS_RATIO = 0.4    # b / a: tilts up to ~65 deg
 
@@ -42,9 +48,11 @@ class RimFit:
     ellipse: (xc, yc, a, b, theta_deg) in input photo px (a >= b semi-axes);
     points_px (N, 2) the full-resolution edge points it was fitted to, inliers (N,) bool;
     residual_px: RMS distance of the inliers to the ellipse; coverage: fraction of the visible
-    perimeter with edge support; polarity: +1 when the plate is darker than its surroundings;
-    concentric: other credible ellipses sharing its centre (ring edges, bolt, sand circles),
-    each (ellipse, kind) with kind "ring-outer", "inner" or "outer".
+    perimeter with edge support; polarity: +1 when the plate is darker than its surroundings
+    (0 for a clamp ring's inner edge, whose contrast may change sign along it);
+    concentric: other ellipses sharing its centre, each (ellipse, kind, residual_px) with kind
+    "ring-outer" (a clamp ring's outer edge, refined at full resolution) or "inner" (a
+    concentric edge inside, from the reduced image).
     """
 
     ok: bool
@@ -78,20 +86,21 @@ def _ellipse_points(e, n: int):
     return np.c_[x, y], np.c_[nx / L, ny / L], t
 
 
-def _param_angle(e, pts):
-    xc, yc, a, b, th = e
-    c, s = math.cos(math.radians(th)), math.sin(math.radians(th))
-    d = np.asarray(pts, float) - (xc, yc)
-    u = (d[:, 0] * c + d[:, 1] * s) / a
-    v = (-d[:, 0] * s + d[:, 1] * c) / b
-    return np.arctan2(v, u) % (2 * np.pi)
-
-
-def _sample(img32, pts):
+def _sample(img, pts):
+    """Bilinear samples of a float32 (or uint8, returned as float) image at (..., 2) points."""
     import cv2
 
-    p = np.asarray(pts, np.float32).reshape(1, -1, 2)
-    return cv2.remap(img32, p[..., 0], p[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT).ravel()
+    p = np.asarray(pts, np.float32)
+    shp = p.shape[:-1]
+    p = p.reshape(-1, 2)
+    m = len(p)
+    cols = 1024                                   # remap wants maps under 32767 px per side
+    rows = max(1, -(-m // cols))
+    if rows > 1:
+        p = np.concatenate([p, np.zeros((rows * cols - m, 2), np.float32)])
+    p = p.reshape(rows, -1, 2)
+    out = cv2.remap(img, p[..., 0], p[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1)[:m].reshape(shp).astype(np.float32)
 
 
 def _scale_ellipse(e, s):
@@ -116,11 +125,31 @@ def _cv_ellipse(pts):
     return (float(x + o[0]), float(y + o[1]), float(a), float(b), float(th % 180))
 
 
+def _credible_shape(e, shape):
+    h, w = shape
+    xc, yc, a, b, _ = e
+    return (b >= 0.06 * min(h, w) and a <= 1.5 * max(h, w) and b / a >= _MIN_AXIS_RATIO
+            and -0.5 * w < xc < 1.5 * w and -0.5 * h < yc < 1.5 * h)
+
+
+def _same(e1, e2, frac=0.03):
+    s = max(e1[2], e2[2])
+    return (math.hypot(e1[0] - e2[0], e1[1] - e2[1]) < frac * s and abs(e1[2] - e2[2]) < frac * s
+            and abs(e1[3] - e2[3]) < frac * s)
+
+
+def _concentric_with(e, ref, *, centre_frac=0.03, ratio_tol=0.04):
+    """Shares ref's centre and shape (a coplanar concentric circle seen from the same camera
+    has nearly the same axis ratio)."""
+    return (math.hypot(e[0] - ref[0], e[1] - ref[1]) <= centre_frac * ref[2]
+            and abs(e[3] / e[2] - ref[3] / ref[2]) <= ratio_tol)
+
+
 # ----------------------------------------------------------------- search on the reduced image
 
 
 class _Edges:
-    """Edge points of the reduced image with their unit gradients."""
+    """Canny edges of the reduced image and the unit gradient field."""
 
     def __init__(self, sm):
         import cv2
@@ -128,61 +157,51 @@ class _Edges:
         f = sm.astype(np.float32)
         gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3) / 8.0
         gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3) / 8.0
-        mag = np.hypot(gx, gy)
-        hi = float(max(6.0, np.percentile(mag, 90)))
-        edges = cv2.Canny(sm, 0.4 * hi * 8, hi * 8, L2gradient=True)
-        ys, xs = np.nonzero(edges)
-        self.edges = edges
-        self.pts = np.c_[xs, ys].astype(np.float64)
-        g = np.c_[gx[ys, xs], gy[ys, xs]].astype(np.float64)
-        self.gmag = np.hypot(g[:, 0], g[:, 1])
-        self.gdir = g / np.maximum(self.gmag, 1e-9)[:, None]
+        mag = cv2.magnitude(gx, gy)
+        hi = float(max(6.0, np.percentile(mag[::2, ::2], 90)))
+        self.edges = cv2.Canny(sm, 0.4 * hi * 8, hi * 8, L2gradient=True)
+        inv = 1.0 / np.maximum(mag, 1e-6)
+        self.ux, self.uy = gx * inv, gy * inv
         self.img = f
         self.shape = sm.shape
 
 
+#: Offsets (px) searched along the normals when gathering support, nearest first.
+_OFFS = np.array([0.0, -0.5, 0.5, -1.0, 1.0, -1.5, 1.5, -2.0, 2.0, -2.5, 2.5, -3.0, 3.0, -3.5, 3.5, -4.0, 4.0])
+
+
 def _support(E: _Edges, e, tol: float):
-    """Edge points within tol px of ellipse e whose gradient is normal to it; and their signed polarity."""
-    xc, yc, a, b, _ = e
-    near = np.abs(E.pts[:, 0] - xc) < a + tol + 1
-    near &= np.abs(E.pts[:, 1] - yc) < a + tol + 1
-    idx = np.flatnonzero(near)
-    if len(idx) == 0:
-        return idx, np.zeros(0)
-    p = E.pts[idx]
-    d = ellipse_distance(e, p)
-    C = conic_from_ellipse(e)
-    ph = np.c_[p, np.ones(len(p))]
-    nrm = 2 * (ph @ C)[:, :2]
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1), 1e-12)[:, None]
-    cosang = np.sum(nrm * E.gdir[idx], axis=1)
-    ok = (np.abs(d) <= tol) & (np.abs(cosang) > 0.85)
-    return idx[ok], np.sign(cosang[ok])
+    """Edge pixels met along the normals of e within tol px whose gradient is normal to e.
 
-
-def _coverage(e, pts, shape):
-    """Fraction of the ellipse's in-image perimeter bins that hold at least one support point."""
-    h, w = shape
-    ring, _, t = _ellipse_points(e, _N_BINS * 4)
-    inside = (ring[:, 0] >= 1) & (ring[:, 0] <= w - 2) & (ring[:, 1] >= 1) & (ring[:, 1] <= h - 2)
-    vis = np.zeros(_N_BINS, bool)
-    np.logical_or.at(vis, (t / (2 * np.pi) * _N_BINS).astype(int) % _N_BINS, inside)
-    if not vis.any():
-        return 0.0, 0.0
-    hit = np.zeros(_N_BINS, bool)
-    if len(pts):
-        hit[(_param_angle(e, pts) / (2 * np.pi) * _N_BINS).astype(int) % _N_BINS] = True
-    return float((hit & vis).sum() / vis.sum()), float(vis.mean())
+    Returns (points (K, 2), signs (K,) of gradient . outward normal, coverage, visible fraction).
+    """
+    h, w = E.shape
+    n = int(np.clip(2 * math.pi * math.sqrt(0.5 * (e[2] ** 2 + e[3] ** 2)), 90, 480))
+    pts, nrm, _ = _ellipse_points(e, n)
+    vis = (pts[:, 0] >= 1) & (pts[:, 0] <= w - 2) & (pts[:, 1] >= 1) & (pts[:, 1] <= h - 2)
+    offs = _OFFS[np.abs(_OFFS) <= tol]
+    P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
+    xi = np.clip(np.rint(P[..., 0]).astype(np.intp), 0, w - 1)
+    yi = np.clip(np.rint(P[..., 1]).astype(np.intp), 0, h - 1)
+    cos = E.ux[yi, xi] * nrm[:, None, 0] + E.uy[yi, xi] * nrm[:, None, 1]
+    hit = (E.edges[yi, xi] > 0) & (np.abs(cos) > 0.85) & vis[:, None]
+    any_hit = hit.any(axis=1)
+    j = np.argmax(hit, axis=1)                   # the nearest hit (offsets are sorted by |o|)
+    r = np.flatnonzero(any_hit)
+    q = np.c_[xi[r, j[r]], yi[r, j[r]]].astype(np.float64)
+    sg = np.sign(cos[r, j[r]])
+    nv = int(vis.sum())
+    return q, sg, (len(r) / nv if nv else 0.0), float(vis.mean())
 
 
 def _grow(E: _Edges, e, rounds=4):
     """Gather support around e and refit, with a shrinking tolerance."""
     for tol in np.linspace(4.0, 1.5, rounds):
-        idx, _ = _support(E, e, tol)
-        if len(idx) < 12:
+        q, _, _, _ = _support(E, e, tol)
+        if len(q) < 12:
             return None
-        e2 = _cv_ellipse(E.pts[idx])
-        if e2 is None:
+        e2 = _cv_ellipse(q)
+        if e2 is None or not _credible_shape(e2, E.shape):
             return None
         e = e2
     return e
@@ -198,8 +217,9 @@ def _step_contrast(img32, e, delta_frac=0.06):
     return float(np.median(far)), float(np.median(np.abs(near)))
 
 
-def _arcs(E: _Edges, min_len: int):
-    """Edge curves split at their junctions (sand lines crossing the rim, a sheet's corner on it)."""
+def _arcs(E: _Edges, min_len: int, max_arcs: int):
+    """Edge curves split at their junctions (sand lines crossing the rim, a sheet's corner on it),
+    longest first, each subsampled to at most 200 points."""
     import cv2
 
     b = (E.edges > 0).astype(np.uint8)
@@ -208,94 +228,132 @@ def _arcs(E: _Edges, min_len: int):
     junction = cv2.dilate(junction.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     b[junction] = 0
     n, lab, stats, _ = cv2.connectedComponentsWithStats(b, connectivity=8)
-    keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_len) + 1
+    area = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.flatnonzero(area >= min_len) + 1
     if len(keep) == 0:
         return []
-    ys, xs = np.nonzero(np.isin(lab, keep))
-    ll = lab[ys, xs]
+    keep = keep[np.argsort(-area[keep - 1], kind="stable")][:max_arcs]
+    rank = np.full(n, -1)
+    rank[keep] = np.arange(len(keep))
+    ys, xs = np.nonzero(rank[lab] >= 0)
+    ll = rank[lab[ys, xs]]
     order = np.argsort(ll, kind="stable")
     xs, ys, ll = xs[order], ys[order], ll[order]
     cuts = np.flatnonzero(np.diff(ll)) + 1
-    arcs = [np.c_[x, y].astype(np.float64) for x, y in zip(np.split(xs, cuts), np.split(ys, cuts))]
-    return sorted(arcs, key=len, reverse=True)
+    arcs = []
+    for x, y in zip(np.split(xs, cuts), np.split(ys, cuts)):
+        st = max(1, len(x) // 200)
+        arcs.append(np.c_[x[::st], y[::st]].astype(np.float64))
+    return arcs
 
 
-def _candidates(E: _Edges, max_arcs=24, max_hyp=16):
+def _fits(e, parts, tol=2.0) -> bool:
+    for q in parts:
+        if np.percentile(np.abs(ellipse_distance(e, q[:: max(1, len(q) // 40)])), 90) > tol:
+            return False
+    return True
+
+
+def _candidates(E: _Edges, max_arcs=20, max_hyp=12):
     """Ellipse hypotheses from single long edge arcs and from pairs of them."""
     h, w = E.shape
     min_len = max(20, int(0.02 * min(h, w)))
-    arcs = _arcs(E, min_len)[:max_arcs]
+    arcs = _arcs(E, min_len, max_arcs)
     hyps = []
-
-    def consider(pts, parts):
-        e = _cv_ellipse(pts)
-        if e is None or not _credible_shape(e, (h, w)):
-            return
-        for q in parts:
-            if np.percentile(np.abs(ellipse_distance(e, q)), 90) > 2.0:
-                return
-        hyps.append((len(pts), e))
-
+    solo = []
     for a in arcs:
-        consider(a, [a])
+        e = _cv_ellipse(a)
+        ok = e is not None and _credible_shape(e, (h, w)) and _fits(e, [a])
+        solo.append(e if ok else None)
+        if ok:
+            hyps.append((len(a), e))
+    boxes = [(a.min(axis=0), a.max(axis=0)) for a in arcs]
+    big = 0.5 * max(h, w)
     for i in range(len(arcs)):
         for j in range(i + 1, len(arcs)):
-            consider(np.vstack([arcs[i], arcs[j]]), [arcs[i], arcs[j]])
-    # Duplicates (the same rim from many pairs) are grown once.
+            # A pair already explained by one arc's own ellipse adds nothing.
+            if solo[i] is not None and _fits(solo[i], [arcs[j]]):
+                continue
+            # Arcs of one rim are at most its diameter apart.
+            lo = np.minimum(boxes[i][0], boxes[j][0])
+            hi = np.maximum(boxes[i][1], boxes[j][1])
+            if np.max(hi - lo) > 3 * big:
+                continue
+            pts = np.vstack([arcs[i], arcs[j]])
+            e = _cv_ellipse(pts)
+            if e is None or not _credible_shape(e, (h, w)) or not _fits(e, [arcs[i], arcs[j]]):
+                continue
+            hyps.append((len(pts), e))
     out = []
-    for _, e in sorted(hyps, key=lambda t: -t[0]):   # best supported first
+    for _, e in sorted(hyps, key=lambda t: -t[0]):   # best supported first; duplicates grown once
         if not any(_same(e, q, 0.05) for q in out):
             out.append(e)
     return out[:max_hyp]
 
 
-def _credible_shape(e, shape):
-    h, w = shape
-    xc, yc, a, b, _ = e
-    return (b >= 0.06 * min(h, w) and a <= 1.5 * max(h, w) and b / a >= _MIN_AXIS_RATIO
-            and -0.5 * w < xc < 1.5 * w and -0.5 * h < yc < 1.5 * h)
+def _radial_profiles(img, e, s_lo, n, step_px=0.5):
+    """Profiles along the lines from e's centre to n points of e, for s from 1 down to s_lo.
+
+    Returns (s (m,), profiles (n, m), px per unit s (n,), points on e (n, 2))."""
+    pts, _, _ = _ellipse_points(e, n)
+    c = np.array(e[:2])
+    L = np.hypot(*(pts - c).T)
+    ds = step_px / float(L.min())
+    s = np.arange(1.0, s_lo, -ds)
+    P = c + s[None, :, None] * (pts - c)[:, None, :]
+    return s, _sample(img, P), L, pts
 
 
-def _same(e1, e2, frac=0.03):
-    s = max(e1[2], e2[2])
-    return (math.hypot(e1[0] - e2[0], e1[1] - e2[1]) < frac * s and abs(e1[2] - e2[2]) < frac * s
-            and abs(e1[3] - e2[3]) < frac * s)
+def _first_departure(prof, ref, tau, allowed):
+    """Index along each profile (where ``allowed``) of the first of two consecutive samples that
+    depart from ``ref`` by more than ``tau``; -1 where none."""
+    dep = (np.abs(prof - ref[:, None]) > tau) & allowed
+    two = dep[:, :-1] & dep[:, 1:]
+    j = np.argmax(two, axis=1)
+    j[~two.any(axis=1)] = -1
+    return j
 
 
-def _band_is_ring(img32, outer, inner):
-    """A clamp ring: the band between two concentric edges is uniform and unlike what the inner encloses."""
-    k = inner[2] / outer[2]
-    mid = (outer[0], outer[1], 0.5 * (outer[2] + inner[2]), 0.5 * (outer[3] + inner[3]), outer[4])
-    band = _sample(img32, _ellipse_points(mid, 360)[0])
-    inside = (inner[0], inner[1], inner[2] * (1 - 0.5 * (1 - k)), inner[3] * (1 - 0.5 * (1 - k)), inner[4])
-    ins = _sample(img32, _ellipse_points(inside, 360)[0])
-    q1, q3 = np.percentile(band, [25, 75])
-    diff = abs(np.median(band) - np.median(ins))
-    return bool(diff > 15 and q3 - q1 < 0.4 * diff)
+def _ring_inner(img, outer, n=180):
+    """The inner edge of a clamp ring bounded by ``outer`` (reduced image), or None.
 
-
-def _inner_ring_edge(E: _Edges, outer, outer_near: float):
-    """(ellipse, polarity) of a clamp ring's inner edge inside ``outer``, or None.
-
-    Scans concentric copies of the outer ellipse scaled by 0.70..0.985 for the strongest
-    consistent step; accepted when it is strong and the band it bounds passes _band_is_ring.
+    Returns (inner ellipse, tau (grey levels), details) when the band inside ``outer`` is uniform
+    at each angle, ends at a concentric ellipse (robust fit, most angles) and what lies inside
+    differs from the band (a step into the membrane, not a sand line on a plate).
     """
-    ks = np.arange(0.70, 0.985, 0.0025)
-    pts, nrm, _ = _ellipse_points(outer, 240)
+    s, prof, L, pts = _radial_profiles(img, outer, 0.55, n)
+    px = (1.0 - s)[None, :] * L[:, None]              # px inside the outer edge
+    band = (px >= 2.0) & (px <= 5.0)                  # just inside the outer edge: clear of blur and bolts
+    if band.sum(axis=1).min() < 3:
+        return None
+    ref = np.array([np.median(p[b]) for p, b in zip(prof, band)])
+    dev = np.abs(prof - ref[:, None])
+    sig = 1.4826 * float(np.median(np.concatenate([d[b] for d, b in zip(dev, band)])))
+    tau = max(8.0, 4.0 * sig)
+    j = _first_departure(prof, ref, tau, px > 5.0)
+    good = j > 0
+    if good.mean() < 0.5:
+        return None
+    k = np.where(good, s[np.maximum(j, 0)], np.nan)
     c = np.array(outer[:2])
-    resp = np.empty(len(ks))
-    for i, k in enumerate(ks):
-        p = c + k * (pts - c)
-        d = _sample(E.img, p + 1.5 * nrm) - _sample(E.img, p - 1.5 * nrm)
-        resp[i] = np.median(d)
-    i = int(np.argmax(np.abs(resp)))
-    if abs(resp[i]) < max(4.0, 0.25 * outer_near):
+    q = c + k[:, None] * (pts - c)
+    fit = _robust_ellipse(q[good], 1.5, np.random.default_rng(0), iters=60)
+    if fit is None:
         return None
-    k = float(ks[i])
-    inner = (outer[0], outer[1], outer[2] * k, outer[3] * k, outer[4])
-    if not _band_is_ring(E.img, outer, inner):
+    e, inl = fit
+    if inl.sum() < 0.5 * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
         return None
-    return inner, int(np.sign(resp[i]))
+    # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
+    # on a plate, whose level on both sides is the plate's).
+    depth = (k[:, None] - s[None, :]) * L[:, None]    # px inside the found edge
+    win = (depth >= max(2.0, 0.03 * e[3])) & (depth <= 0.15 * e[3])
+    ins = np.array([np.median(p[w_]) if w_.any() else np.nan for p, w_ in zip(prof, win)])
+    contrast = np.abs(ins - ref)
+    sustained = np.nanmean(np.where(good, contrast > tau, np.nan))
+    if not sustained >= 0.6:
+        return None
+    return e, tau, {"ring_inner_over_outer": float(e[2] / outer[2]), "ring_sustained": float(sustained),
+                    "ring_inlier_fraction": float(inl.sum() / n)}
 
 
 def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> RimFit:
@@ -303,7 +361,8 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
 
     ``hint``: an approximate rim ellipse (xc, yc, a, b, theta_deg) in photo px to refine instead
     of searching. ``seed``: the RANSAC generator's seed. Returns a falsy RimFit with a reason
-    ("not circular: ...") when no credible circular rim is found.
+    ("not circular: ...") when no credible circular rim is found. For a membrane in a clamp
+    ring the rim is the ring's inner edge (``details["ring_outer_px"]`` holds the outer one).
     """
     import cv2
 
@@ -316,27 +375,31 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
     sm = cv2.GaussianBlur(cv2.medianBlur(small, 5), (0, 0), 1.0)
     E = _Edges(sm)
     details = {"reduced_scale": float(sx)}
-    concentric = []
+    concentric = []      # (ellipse in the reduced image, kind)
+    mode, tau = "step", None
     if hint is not None:
         e0 = _scale_ellipse(tuple(float(v) for v in hint), 1.0 / sx)
         best = _grow(E, e0) or e0
-        idx, sg = _support(E, best, 2.0)
-        cov, _ = _coverage(best, E.pts[idx], E.shape)
+        _, sg, cov, _ = _support(E, best, 2.0)
         pol = int(np.sign(np.sum(sg))) if len(sg) else 0
     else:
         scored = []
         for e in _candidates(E):
             e = _grow(E, e)
-            if e is None or not _credible_shape(e, E.shape) or any(_same(e, q[0]) for q in scored):
+            if e is None or any(_same(e, q[0]) for q in scored):
                 continue
-            idx, sg = _support(E, e, 1.5)
-            cov, vis = _coverage(e, E.pts[idx], E.shape)
+            _, sg, cov, vis = _support(E, e, 1.5)
             pol = float(abs(np.mean(sg))) if len(sg) else 0.0
             far, near = _step_contrast(E.img, e)
             step_ok = abs(far) >= max(6.0, 0.3 * near)
-            scored.append((e, cov, vis, pol, far, near, step_ok, int(np.sign(np.sum(sg))) if len(sg) else 0))
+            # The sign to refine with: none when the contrast flips along the rim (a grey ring on
+            # a table of about its brightness, lit from one side).
+            sign = int(np.sign(np.sum(sg))) if len(sg) and pol >= 0.8 else 0
+            scored.append((e, cov, vis, pol, far, near, step_ok, sign))
         details["candidates"] = len(scored)
-        credible = [c for c in scored if c[1] >= _MIN_COVERAGE and c[2] >= 0.6 and c[3] >= 0.5 and c[6]]
+        # Consistent polarity keeps clutter out; an edge round nearly all its perimeter needs none.
+        credible = [c for c in scored if c[1] >= _MIN_COVERAGE and c[2] >= 0.6 and c[6]
+                    and (c[3] >= 0.5 or c[1] >= 0.85)]
         if not credible:
             top = max(scored, key=lambda c: c[1], default=None)
             why = ("no elliptic edge was found" if top is None else
@@ -347,135 +410,213 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         strong = [c for c in credible if c[1] * (0.5 + 0.5 * c[3]) >= 0.75 * best_score]
         chosen = max(strong, key=lambda c: c[0][2] * c[0][3])
         best, cov, pol = chosen[0], chosen[1], chosen[7]
-        # Concentric evidence, and the clamp-ring rule (membranes: the rim is the ring's inner edge).
-        for c in credible:
-            e = c[0]
-            # Concentric and of the same shape (a coplanar concentric circle seen from the same
-            # camera has nearly the same axis ratio), with a step edge of its own.
-            if (e is best or math.hypot(e[0] - best[0], e[1] - best[1]) > 0.03 * best[2]
-                    or abs(e[3] / e[2] - best[3] / best[2]) > 0.04):
-                continue
-            concentric.append(c)
-        inner = [c for c in concentric if 0.7 <= c[0][2] / best[2] <= 0.97]
-        for c in sorted(inner, key=lambda c: -c[0][2]):
-            if _band_is_ring(E.img, best, c[0]):
-                details["ring_outer_px"] = _scale_ellipse(best, sx)
-                concentric = [q for q in concentric if q is not c] + [chosen]
-                best, cov, pol = c[0], c[1], c[7]
-                break
-        else:
-            # The ring's inner edge is often broken (sand piles up at a clamped rim, lines cross
-            # it): look for it directly, as the strongest step on the concentric scaled copies.
-            ring = _inner_ring_edge(E, best, chosen[5])
-            if ring is not None:
-                details["ring_outer_px"] = _scale_ellipse(best, sx)
-                concentric = concentric + [chosen]
-                best, pol = ring
+        concentric = [(c[0], "inner") for c in credible
+                      if c is not chosen and c[0][2] < best[2] and _concentric_with(c[0], best)]
+    # The clamp-ring rule (membranes: the rim is the ring's inner edge).
+    ring = _ring_inner(E.img, best)
+    outer_small = None
+    if ring is not None:
+        outer_small, outer_pol = best, pol
+        best, tau, rd = ring
+        details.update(rd)
+        mode, pol = "first", 0
+        concentric = [c for c in concentric if c[0][2] < 0.97 * best[2]]
     # ---- refine at full resolution along the normals
     e_full = _scale_ellipse(best, sx)
-    pts, inl, resid = _refine_full(g, e_full, pol, sx, seed)
-    if pts is None:
+    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau)
+    if fit is None:
         return RimFit(False, "not circular: the rim's edge could not be followed at full resolution",
                       details=details)
-    e_fit = ellipse_from_conic(fit_conic(pts[inl]))
-    if e_fit is None:
-        return RimFit(False, "not circular: the rim's edge points do not form an ellipse", details=details)
+    e_fit, pts, inl, resid = fit
     details["inlier_fraction"] = float(inl.mean())
     conc = []
-    for c in concentric:
-        ce = _scale_ellipse(c[0], sx)
-        kind = "ring-outer" if c[0][2] > best[2] else "inner"
-        conc.append((ce, kind))
+    if outer_small is not None:
+        of = _refine_full(g, _scale_ellipse(outer_small, sx), outer_pol, sx, seed)
+        if of is not None and _concentric_with(of[0], e_fit):
+            details["ring_outer_px"] = of[0]
+            details["ring_outer_residual_px"] = of[3]
+            conc.append((of[0], "ring-outer", of[3]))
+    for ce, kind in concentric:
+        conc.append((_scale_ellipse(ce, sx), kind, None))
     return RimFit(True, None, e_fit, pts, inl, resid, float(cov), int(pol), conc, details)
 
 
-def _refine_full(g, e, polarity, sx, seed, n=720):
-    """Edge points along the normals of e at full resolution and a robust ellipse fit.
-
-    Returns (points (N, 2), inliers (N,) bool, residual_px) or (None, None, None).
-    """
-    import cv2
-
-    f = g.astype(np.float32)
-    sigma = max(0.8, 0.5 * sx)
-    f = cv2.GaussianBlur(f, (0, 0), sigma)
-    h, w = g.shape
-    pts, nrm, _ = _ellipse_points(e, n)
-    half = 2.0 * sx + 4.0
-    step = 0.5
-    offs = np.arange(-half, half + step, step)
-    P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
-    inside = np.all((P[..., 0] >= 0) & (P[..., 0] <= w - 1) & (P[..., 1] >= 0) & (P[..., 1] <= h - 1), axis=1)
-    prof = _sample(f, P.reshape(-1, 2)).reshape(P.shape[:2])
-    grad = np.gradient(prof, step, axis=1)
-    sgn = polarity if polarity != 0 else 1
-    # polarity +1: outside brighter than inside, gradient along the outward normal > 0
-    gs = grad * sgn if polarity != 0 else np.abs(grad)
-    j = np.clip(np.argmax(gs, axis=1), 1, len(offs) - 2)
-    r = np.arange(n)
-    g0, g1, g2 = gs[r, j - 1], gs[r, j], gs[r, j + 1]
-    den = g0 - 2 * g1 + g2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sub = np.where(den < 0, 0.5 * (g0 - g2) / den, 0.0)
-    off = offs[j] + np.clip(sub, -0.5, 0.5) * step
-    strong = g1 > 0.3 * np.median(g1[inside]) if inside.any() else np.zeros(n, bool)
-    valid = inside & strong & (np.abs(off) < half - step)
-    q = pts + off[:, None] * nrm
-    q = q[valid]
+def _robust_ellipse(q, tol, rng, iters=80, trim_rounds=3):
+    """RANSAC on 6-point conics (explicit rng), then trimmed least squares: (ellipse, inliers) or None."""
     if len(q) < 20:
-        return None, None, None
-    # RANSAC (explicit seed) on 5-point conics for the inlier set, then trimmed least squares.
-    rng = np.random.default_rng(seed)
-    tol = max(1.0, 0.4 * sx)
+        return None
     best_inl, best_n = None, -1
-    for _ in range(150):
-        sample = q[rng.choice(len(q), 6, replace=False)]
-        C = fit_conic(sample)
+    for _ in range(iters):
+        C = fit_conic(q[rng.choice(len(q), 6, replace=False)])
         e2 = None if C is None else ellipse_from_conic(C)
         if e2 is None or e2[3] / e2[2] < _MIN_AXIS_RATIO * 0.8:
             continue
         inl = np.abs(ellipse_distance(e2, q)) < tol
         if inl.sum() > best_n:
             best_inl, best_n = inl, int(inl.sum())
-    if best_inl is None or best_n < 20:
-        return None, None, None
+            if best_n > 0.9 * len(q):
+                break
+    if best_inl is None or best_n < 12:
+        return None
     inl = best_inl
-    for _ in range(3):
+    for _ in range(trim_rounds):
         C = fit_conic(q[inl])
         e2 = None if C is None else ellipse_from_conic(C)
         if e2 is None:
-            return None, None, None
+            return None
         d = ellipse_distance(e2, q)
         mad = 1.4826 * np.median(np.abs(d[inl]))
         inl = np.abs(d) < max(3.0 * mad, 0.5)
-        if inl.sum() < 20:
-            return None, None, None
+        if inl.sum() < 12:
+            return None
+    e2 = ellipse_from_conic(fit_conic(q[inl]))
+    return None if e2 is None else (e2, inl)
+
+
+def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
+    """Edge points along the normals of e at full resolution and a robust ellipse fit.
+
+    mode "step": the gradient peak of the given polarity (0: either) in the search window.
+    mode "first" (a clamp ring's inner edge): the ring's level is read at the outer end of the
+    window; the edge is the first departure from it by more than ``tau`` going inward, located
+    at the gradient peak of that step. Profiles are sampled from ``g`` directly (averaged over
+    three parallel normals, smoothed along them), so no full-image filter is paid.
+    Returns (ellipse, points (N, 2), inliers (N,) bool, residual_px) or None.
+    """
+    import cv2
+
+    h, w = g.shape
+    pts, nrm, _ = _ellipse_points(e, n)
+    tan = np.c_[-nrm[:, 1], nrm[:, 0]]
+    half = 2.0 * sx + 4.0
+    step = 0.5
+    offs = np.arange(-half, half + step / 2, step)
+    P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
+    inside = np.all((P[..., 0] >= 1) & (P[..., 0] <= w - 2) & (P[..., 1] >= 1) & (P[..., 1] <= h - 2), axis=1)
+    dt = max(1.0, 0.5 * sx)
+    prof = sum(_sample(g, P + k * dt * tan[:, None, :]) for k in (-1, 0, 1)) / 3.0
+    sigma = max(0.8, 0.5 * sx) / step
+    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma, sigmaY=1e-3, borderType=cv2.BORDER_REPLICATE)
+    grad = np.gradient(prof, step, axis=1)
+    r = np.arange(n)
+    if mode == "first":
+        # Ring level: the outer end of the window (offsets > +half - sx - 1, i.e. in the ring).
+        far = offs >= half - max(2.0, sx)
+        ref = np.median(prof[:, far], axis=1)
+        dep = np.abs(prof - ref[:, None]) > tau
+        dep[:, far] = False
+        two = dep[:, 1:] & dep[:, :-1]
+        two = two[:, ::-1]                           # search inward: from the outer end
+        has = two.any(axis=1)
+        j0 = len(offs) - 2 - np.argmax(two, axis=1)  # first departing sample going inward
+        sgn = np.sign(ref - prof[r, np.clip(j0, 0, len(offs) - 1)])   # + when inside is darker
+        gs = grad * sgn[:, None]
+        # The step's gradient peak within a blur width of the departure, on its outer side first.
+        win = np.abs(offs[None, :] - offs[np.clip(j0, 0, len(offs) - 1)][:, None]) <= 1.5 * sx + 1.0
+        gs_w = np.where(win, gs, -np.inf)
+        j = np.clip(np.argmax(gs_w, axis=1), 1, len(offs) - 2)
+        valid_mode = has
+    else:
+        gs = grad * polarity if polarity != 0 else np.abs(grad)
+        j = np.clip(np.argmax(gs, axis=1), 1, len(offs) - 2)
+        valid_mode = np.ones(n, bool)
+    g0, g1, g2 = gs[r, j - 1], gs[r, j], gs[r, j + 1]
+    den = g0 - 2 * g1 + g2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sub = np.where(den < 0, 0.5 * (g0 - g2) / den, 0.0)
+    off = offs[j] + np.clip(np.nan_to_num(sub), -0.5, 0.5) * step
+    ok = inside & valid_mode & np.isfinite(g1)
+    strong = ok & (g1 > 0.3 * np.median(g1[ok])) if ok.any() else ok
+    valid = strong & (np.abs(off) < half - step)
+    q = (pts + off[:, None] * nrm)[valid]
+    if len(q) < 20:
+        return None
+    fit = _robust_ellipse(q, max(1.0, 0.4 * sx), np.random.default_rng(seed))
+    if fit is None or fit[1].sum() < 20:
+        return None
+    e2, inl = fit
     resid = float(np.sqrt(np.mean(ellipse_distance(e2, q[inl]) ** 2)))
-    return q, inl, resid
+    return e2, q, inl, resid
 
 
 # ----------------------------------------------------------------- rectification
 
 
-def assumed_camera(size) -> Camera:
-    """The pinhole assumed without a camera file: f = max(w, h) px, principal point at the centre."""
+def assumed_camera(size, focal_px: float | None = None) -> Camera:
+    """The pinhole assumed without a camera file: f = max(w, h) px (or ``focal_px``), principal
+    point at the image centre."""
     w, h = size
-    f = float(max(w, h))
+    f = float(max(w, h)) if focal_px is None else float(focal_px)
     K = np.array([[f, 0, (w - 1) / 2.0], [0, f, (h - 1) / 2.0], [0, 0, 1.0]])
     return Camera((int(w), int(h)), K, np.zeros(5), None, {"assumed": True})
 
 
 def _concentric_misfit(H, conics_pts) -> float:
     """How far the other circles are from concentric circles after H (in plate radii)."""
-    from ._core import apply_h
-
     worst = 0.0
     for pts in conics_pts:
         q = apply_h(H, pts)
-        c = q.mean(axis=0)
+        # Algebraic circle fit (x^2 + y^2 + D x + E y + F = 0): the points are evenly spaced in
+        # the photo, not on the mapped circle, so their mean is not its centre.
+        A = np.c_[q, np.ones(len(q))]
+        D, E, F = np.linalg.lstsq(A, -(q ** 2).sum(axis=1), rcond=None)[0]
+        c = np.array([-D / 2, -E / 2])
         r = np.hypot(*(q - c).T)
         worst += float(np.hypot(*c)) + float(np.std(r))
     return worst
+
+
+def _best_pose(C, K, others):
+    """(solutions, index of the chosen one, misfits or None)."""
+    sols = circle_poses(C, K)
+    if len(sols) < 2 or not others:
+        return sols, 0, None
+    mis = [_concentric_misfit(s["H_circle_from_img"], others) for s in sols]
+    return sols, int(np.argmin(mis)), mis
+
+
+def _estimate_focal(C, K0, others, size):
+    """Focal length (px) that makes the crisp concentric circles concentric, or None when the
+    photo does not constrain it (near-frontal views, where it also matters least)."""
+    w, h = size
+    f0 = float(max(w, h))
+
+    def cost(f):
+        K = K0.copy()
+        K[0, 0] = K[1, 1] = f
+        sols, k, mis = _best_pose(C, K, others)
+        return min(mis) if mis else np.inf
+
+    fs = f0 * np.exp(np.linspace(math.log(0.4), math.log(2.5), 25))
+    costs = np.array([cost(f) for f in fs])
+    i = int(np.argmin(costs))
+    if not np.isfinite(costs[i]):
+        return None, None
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = fs[max(0, i - 1)], fs[min(len(fs) - 1, i + 1)]
+    res = minimize_scalar(lambda lf: cost(math.exp(lf)), bounds=(math.log(lo), math.log(hi)),
+                          method="bounded", options={"xatol": 1e-3})
+    f = float(math.exp(res.x))
+    # Constrained only if the cost rises clearly away from the minimum (a factor 1.25 in f).
+    rise = min(cost(f / 1.25), cost(f * 1.25)) / max(float(res.fun), 1e-12)
+    return (f if rise > 3.0 else None), float(rise)
+
+
+def _h_with_normal(n, K, pts_u):
+    """Undistorted px -> circle frame (radii) for a plane of normal n through the rim points."""
+    from .conic import _rotation_to_z
+
+    Rv = _rotation_to_z(n)
+    M = Rv @ np.linalg.inv(K)
+    v = apply_h(M, pts_u)
+    A = np.c_[v, np.ones(len(v))]
+    D, E, F = np.linalg.lstsq(A, -(v ** 2).sum(axis=1), rcond=None)[0]
+    u0, v0 = -D / 2, -E / 2
+    rho = math.sqrt(max(u0 * u0 + v0 * v0 - F, 1e-300))
+    S = np.array([[1 / rho, 0, -u0 / rho], [0, 1 / rho, -v0 / rho], [0, 0, 1.0]])
+    H = S @ M
+    return H / H[2, 2]
 
 
 def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = None, hint=None, *,
@@ -484,8 +625,8 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
 
     ``radius_mm``: the plate radius; without it the plate frame is in plate radii
     (``units == "radius"``). ``camera``: undistorts the rim and gives the true K; without one a
-    pinhole with f = max(w, h) is assumed (``details["camera_assumed"]``). ``rim``: a RimFit
-    already found. Falsy with a reason when no circular rim is found.
+    pinhole is assumed (``details["camera_assumed"]``, ``details["focal_px"]``). ``rim``: a
+    RimFit already found. Falsy with a reason when no circular rim is found.
     """
     g = as_grey8(grey, "grey")
     h, w = g.shape
@@ -494,45 +635,75 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
         rim = find_rim(g, hint=hint, seed=seed)
     if not rim:
         return failed("rim", rim.reason, **rim.details)
-    K = cam.K if cam is not None else assumed_camera((w, h)).K
     pts_u = undistort_px(rim.points_px[rim.inliers], cam)
     C = fit_conic(pts_u)
-    sols = [] if C is None else circle_poses(C, K)
-    if not sols:
+    if C is None:
         return failed("rim", "the rim ellipse gives no plane orientation (degenerate conic)", **rim.details)
     details = dict(rim.details)
-    others = []
-    for ce, kind in rim.concentric:
-        others.append(undistort_px(_ellipse_points(ce, 180)[0], cam))
-    if len(sols) == 2:
+    # Only crisp, full-resolution concentric edges (a ring's outer edge) arbitrate the pose; a
+    # ragged sand circle from the reduced image would decide it by its noise.
+    others = [undistort_px(_ellipse_points(ce, 180)[0], cam)
+              for ce, kind, res in rim.concentric if kind == "ring-outer" and res is not None and res < 1.0]
+    if cam is not None:
+        K = cam.K
+    else:
+        K = assumed_camera((w, h)).K
+        f_est = None
         if others:
-            mis = [_concentric_misfit(s["H_circle_from_img"], others) for s in sols]
-            k = int(np.argmin(mis))
+            f_est, rise = _estimate_focal(C, K, others, (w, h))
+            details["focal_constraint"] = rise
+        if f_est is not None:
+            K = assumed_camera((w, h), f_est).K
+        details["focal_px"] = float(K[0, 0])
+        details["focal_source"] = "clamp ring" if f_est is not None else "assumed max(w, h)"
+    sols, k, mis = _best_pose(C, K, others)
+    if not sols:
+        return failed("rim", "the rim ellipse gives no plane orientation (degenerate conic)", **rim.details)
+    if len(sols) == 2:
+        if mis is not None:
             details["pose_choice"] = "concentric circles"
             details["pose_misfit"] = [float(m) for m in mis]
             ambiguous = not (min(mis) < 0.5 * max(mis))
         else:
             pp = np.array([[K[0, 2], K[1, 2]]])
-            from ._core import apply_h
-
             hits = [float(np.hypot(*apply_h(s["H_circle_from_img"], pp)[0])) for s in sols]
             k = int(np.argmin(hits))
             details["pose_choice"] = "optical axis nearest the plate centre"
             ambiguous = True
-        other = sols[1 - k]
-        sol = sols[k]
+        other, sol = sols[1 - k], sols[k]
         # How different the rejected solution is: where it puts the plate centre, in this frame.
-        from ._core import apply_h
-
         c_alt = apply_h(np.linalg.inv(other["H_circle_from_img"]), [[0.0, 0.0]])
         shift = float(np.hypot(*apply_h(sol["H_circle_from_img"], c_alt)[0]))
         details["alternative_center_shift"] = shift * (radius_mm or 1.0)
+        # Ambiguous only if the alternative matters (> 1 mm, or 1/150 radius without a scale).
         details["pose_ambiguous"] = bool(ambiguous and shift * (radius_mm or 150.0) > 1.0)
         details["alternative_tilt_deg"] = other["tilt_deg"]
     else:
         sol = sols[0]
+    H_circle = sol["H_circle_from_img"]
+    if others:
+        # The plane's orientation from both edges (mean of the two normals: the ring's outer edge
+        # is crisper, the rim is the plate's own), the plate's centre and radius from the rim alone.
+        C_out = fit_conic(others[0])
+        outs = [] if C_out is None else circle_poses(C_out, K)
+        if outs:
+            n_out = max(outs, key=lambda o: float(o["normal"] @ sol["normal"]))["normal"]
+            nrm = sol["normal"] + n_out
+            H_circle = _h_with_normal(nrm / np.linalg.norm(nrm), K, pts_u)
+            details["tilt_from_ring_outer_deg"] = math.degrees(math.acos(min(1.0, n_out[2])))
+    # Near-frontal views: a tilt theta flattens the rim's image by ~theta^2 / 2, so tilts below
+    # sqrt(2 * 0.5 px / b) are within the edge's systematic error (light, bevels, sand: 0.1-0.5 px) and
+    # a noisy tilt would move the centre by ~R (R / D) theta. Such a view is taken as frontal.
+    b_px = float(rim.ellipse[3])
+    tilt_noise = math.degrees(math.sqrt(2 * 0.5 / max(b_px, 1.0)))
+    details["tilt_noise_deg"] = tilt_noise
+    if sol["tilt_deg"] < tilt_noise:
+        H_circle = _h_with_normal(np.array([0.0, 0.0, 1.0]), K, pts_u)
+        sol = {**sol, "tilt_deg": 0.0}
+        details["frontal"] = True
+        details["pose_ambiguous"] = False
     scale = float(radius_mm) if radius_mm else 1.0
-    H = np.diag([scale, scale, 1.0]) @ sol["H_circle_from_img"]
+    H = np.diag([scale, scale, 1.0]) @ H_circle
     details.update(tilt_deg=sol["tilt_deg"], camera_assumed=cam is None, rim_coverage=rim.coverage,
                    rim_residual_px=rim.residual_px)
     rect = Rectification(ok=True, method="rim", H_plate_from_img=H / H[2, 2], camera=cam,
