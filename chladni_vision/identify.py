@@ -1,0 +1,542 @@
+"""Identify the mode (m, n) and the physical model from measured nodal counts and radii.
+
+Pure functions on numbers: no image here. The input is a small :class:`Measurement` (what
+geometry measured: evidence for each number of diameters m, the interior circles' radii r/a
+with their uncertainties and coverage, rim and centre cues); ``Measurement.from_geometry``
+converts a ``geometry.NodalGeometry``.
+
+Method: a posterior over hypotheses h = (model, m, n) (and, for the centre-held plate, its hub
+variants) ::
+
+    log P(h | data) = log prior(model) + log P(m evidence | m) + log L(radii | h)
+                      + log P(rim cue | model) + log P(centre cue | model, m) + const
+
+``L(radii | h)`` is the best order-preserving assignment of measured to predicted circles
+(a small dynamic programme, vectorised over all hypotheses): a matched circle contributes
+P_detect * N(r; r_pred, s^2 + floor^2), a predicted circle not seen contributes 1 - P_detect,
+and a measured circle left unmatched is clutter with a density that grows as its coverage
+falls. Missed and extra circles are therefore penalised, never rejected outright, so a pattern
+with a missed circle still gets its right label (with a lower confidence).
+
+``confidence`` is the posterior probability of the reported (m, n) label (summed over the
+models that give that label) times a fit factor <= 1 (a missed interior circle, an unexplained
+strong circle or a radius > 3 sigma off lowers it: the pattern may be none of the known modes);
+``model_confidence`` is the posterior probability of the reported
+model; both are in ``details``-style fields of :class:`Identification`. The simply supported
+plate and the clamped membrane have nodal radii within 0.001-0.006 a of each other and label
+the same pattern with n differing by one, so for those patterns both confidences are honestly
+near one half.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import physics
+from .physics import CIRCULAR_MODELS
+
+#: Models whose rim is a nodal line (sand or a clamp at the edge).
+NODAL_RIM_MODELS = ("clamped-membrane", "clamped-plate", "simply-supported-plate")
+#: Free-edge models (no nodal rim).
+FREE_EDGE_MODELS = ("free-membrane", "free-plate", "centre-held-plate")
+
+#: Default model priors. The free plate and the centre-held plate share every m >= 1 mode; a
+#: centre-held disc is the classic Chladni set-up, so it wins their tie.
+DEFAULT_MODEL_PRIOR = {"clamped-membrane": 1.0, "free-membrane": 1.0, "clamped-plate": 1.0,
+                       "simply-supported-plate": 1.0, "free-plate": 0.8, "centre-held-plate": 1.0}
+#: Centre-held variants averaged over: point support (None) and clamped hubs of radius b/a.
+DEFAULT_HUB_RATIOS = (None, 0.02, 0.05, 0.1)
+
+#: Largest log-evidence lead of "no nodal diameter" (m = 0) over the best m >= 1.
+M0_MAX_GAIN = 2.0
+
+STATUS_OK = "ok"
+STATUS_NO_PATTERN = "no_pattern"
+STATUS_NOT_A_MODE = "not_a_single_mode"
+
+
+@dataclass
+class Measurement:
+    """What the geometry measured, in plate radii.
+
+    m_scores: {m: score in [0, 1]} for each number of nodal diameters (geometry's comb
+    correlations; see ``m_log_evidence``);
+    m: the counted m (used when m_scores is empty);
+    radii_over_a, radii_std_over_a, coverage (0..1 of the circumference seen), ellipticity,
+    strength: one entry per interior nodal circle (any order; sorted here);
+    rim_is_nodal: True / False / None (unknown) or a probability in [0, 1];
+    centre_blob: sand in the dead centre (True / False / None);
+    clamp_ring: a clamp ring seen on the rim (True / False / None);
+    angular_purity: fraction of the angular profile's power in the m-th harmonic family
+    (None = not measured); particles: "nodes" / "antinodes".
+    """
+
+    m_scores: dict = field(default_factory=dict)
+    m: int | None = None
+    radii_over_a: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    radii_std_over_a: np.ndarray | None = None
+    coverage: np.ndarray | None = None
+    ellipticity: np.ndarray | None = None
+    strength: np.ndarray | None = None
+    rim_is_nodal: bool | float | None = None
+    centre_blob: bool | None = None
+    clamp_ring: bool | None = None
+    angular_purity: float | None = None
+    particles: str | None = "nodes"
+
+    def __post_init__(self):
+        r = np.atleast_1d(np.asarray(self.radii_over_a, dtype=float)).ravel()
+        if np.any(~np.isfinite(r)) or np.any((r <= 0) | (r >= 1.2)):
+            raise ValueError(f"radii_over_a: values must be finite and in (0, 1.2), got {r.tolist()}")
+        order = np.argsort(r)
+        self.radii_over_a = r[order]
+
+        def per_circle(name, default):
+            v = getattr(self, name)
+            if v is None:
+                v = np.full(len(r), default, dtype=float)
+            v = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+            if len(v) != len(r):
+                raise ValueError(f"{name}: {len(v)} values for {len(r)} circles")
+            if np.any(~np.isfinite(v)) or np.any(v < 0):
+                raise ValueError(f"{name}: values must be finite and >= 0")
+            setattr(self, name, v[order])
+
+        per_circle("radii_std_over_a", 0.0)
+        per_circle("coverage", 1.0)
+        per_circle("ellipticity", 0.0)
+        per_circle("strength", 1.0)
+        scores = {}
+        for k, v in dict(self.m_scores or {}).items():
+            k, v = int(k), float(v)
+            if k < 0 or not math.isfinite(v) or v < 0:
+                raise ValueError(f"m_scores: entry {k}: {v} is not a non-negative evidence for m >= 0")
+            scores[k] = v
+        self.m_scores = scores
+        if self.m is not None and (int(self.m) != self.m or self.m < 0):
+            raise ValueError(f"m: {self.m!r} is not a non-negative integer")
+
+    @property
+    def n_circles(self) -> int:
+        return len(self.radii_over_a)
+
+    @property
+    def counted_m(self) -> int | None:
+        if self.m is not None:
+            return int(self.m)
+        if self.m_scores:
+            return max(self.m_scores, key=self.m_scores.get)
+        return None
+
+    def m_log_evidence(self, max_m: int, sharpness: float, floor: float) -> np.ndarray:
+        """log P(angular evidence | m) for m = 0..max_m, up to a constant.
+
+        The scores are correlations of the angular profile with an m-fold comb (geometry's
+        ``m_scores``): their differences, not their ratios, carry the evidence, so
+        P ~ exp(sharpness * (s_m - max s)), with a floor so that no m is ruled out.
+        """
+        s = np.zeros(max_m + 1)
+        if self.m_scores:
+            for k, v in self.m_scores.items():
+                if k <= max_m:
+                    s[k] = v
+        elif self.m is not None and self.m <= max_m:
+            s[int(self.m)] = 1.0
+        else:
+            return np.zeros(max_m + 1)
+        ll = sharpness * (s - s.max())
+        # "No diameter seen" is weaker evidence than lines seen: thin diameters vanish in
+        # sparse sand like missed circles do. m = 0 may lead every m >= 1 by M0_MAX_GAIN at most.
+        if max_m >= 1 and ll[0] > ll[1:].max() + M0_MAX_GAIN:
+            ll[1:] += ll[0] - ll[1:].max() - M0_MAX_GAIN
+        return np.logaddexp(ll, math.log(floor))
+
+    @classmethod
+    def from_geometry(cls, geom) -> "Measurement":
+        """From a ``geometry.NodalGeometry`` (duck-typed: the attributes listed in its docs)."""
+        circles = list(getattr(geom, "circles", []) or [])
+
+        def col(name, default):
+            v = np.array([float(getattr(c, name)) if getattr(c, name, None) is not None else np.nan
+                          for c in circles], dtype=float)
+            return np.where(np.isfinite(v), v, default)
+
+        # A circle without a finite radius carries no information; an unknown scatter is
+        # taken as large (0.02 a) rather than as exact.
+        keep = np.isfinite(col("radius_over_a", np.nan)) & (col("radius_over_a", 0.0) > 0) \
+            & (col("radius_over_a", 9.0) < 1.2)
+        circles = [c for c, k in zip(circles, keep) if k]
+        scores = {int(k): max(0.0, float(v)) for k, v in (getattr(geom, "m_scores", {}) or {}).items()
+                  if v is not None and math.isfinite(float(v))}
+        return cls(m_scores=scores, m=getattr(geom, "m", None),
+                   radii_over_a=col("radius_over_a", np.nan),
+                   radii_std_over_a=np.abs(col("radius_std_over_a", 0.02)),
+                   coverage=np.clip(col("coverage", 1.0), 0.0, 1.0),
+                   ellipticity=np.abs(col("ellipticity", 0.0)),
+                   strength=np.clip(col("strength", 1.0), 0.0, None),
+                   rim_is_nodal=getattr(geom, "rim_is_nodal", None),
+                   centre_blob=getattr(geom, "centre_blob", None),
+                   clamp_ring=getattr(geom, "clamp_ring", None),
+                   angular_purity=getattr(geom, "angular_purity", None),
+                   particles=getattr(geom, "particles", "nodes"))
+
+
+@dataclass
+class Identification:
+    """Outcome of :func:`identify`; truthy only when ``status == "ok"``.
+
+    m, n in ``model``'s convention (None unless ok); nodal_diameters / nodal_circles are the raw
+    counts; confidence = P(reported (m, n) label) * fit_factor, where label_posterior is that
+    posterior and fit_factor (<= 1) falls with missed interior circles, unexplained strong
+    circles and radii more than 3 sigma off; model_confidence = P(reported model);
+    counts_confidence = P(m and the number of interior circles); residual_over_a = RMS of the
+    matched radii minus the model's radii; alternatives = [{"model", "m", "n", "score"}] the
+    next hypotheses by posterior; matched = [(measured index, predicted index)] for the best.
+    """
+
+    status: str
+    reason: str | None = None
+    model: str | None = None
+    m: int | None = None
+    n: int | None = None
+    nodal_diameters: int | None = None
+    nodal_circles: int | None = None
+    confidence: float = 0.0
+    model_confidence: float = 0.0
+    counts_confidence: float = 0.0
+    edge_confidence: float = 0.0
+    residual_over_a: float | None = None
+    predicted_radii_over_a: tuple = ()
+    matched: list = field(default_factory=list)
+    missed: list = field(default_factory=list)
+    extra: list = field(default_factory=list)
+    max_z: float | None = None
+    fit_factor: float = 1.0
+    label_posterior: float = 0.0
+    alternatives: list = field(default_factory=list)
+    best_guess: dict | None = None
+
+    def __bool__(self) -> bool:
+        return self.status == STATUS_OK
+
+    def details(self) -> dict:
+        """The diagnostics that go into ``Result.details["identify"]``."""
+        return {"model_confidence": self.model_confidence, "counts_confidence": self.counts_confidence,
+                "edge_confidence": self.edge_confidence, "residual_over_a": self.residual_over_a,
+                "predicted_radii_over_a": list(self.predicted_radii_over_a),
+                "matched": [list(p) for p in self.matched], "missed": list(self.missed),
+                "extra": list(self.extra), "max_z": self.max_z, "fit_factor": self.fit_factor,
+                "label_posterior": self.label_posterior, "best_guess": self.best_guess,
+                "reason": self.reason}
+
+
+# ------------------------------------------------------------------------------ hypotheses
+
+@dataclass(frozen=True)
+class _Table:
+    model: tuple          # (H,) model name per hypothesis
+    m: np.ndarray         # (H,) int
+    n: np.ndarray         # (H,) int (model convention)
+    k: np.ndarray         # (H,) number of interior circles
+    radii: np.ndarray     # (H, Kmax) NaN-padded predicted radii
+    log_variant: np.ndarray  # (H,) log of 1 / (number of variants of this (model, m, n))
+    group: np.ndarray     # (H,) index of the (model, m, n) label
+
+
+#: Precomputed nodal radii (identify's default ladder) so that a fresh process does not spend
+#: seconds solving characteristic equations; rebuilt with ``write_mode_table()`` and checked
+#: against physics by tests/test_identify.py.
+MODE_TABLE = Path(__file__).with_name("data") / "identify_modes.json"
+_TABLE_VERSION = 1
+
+
+def _ladder_rows(models, max_m: int, max_n: int, nu: float, hub_ratios) -> list:
+    rows = []
+    for model in models:
+        for hub in (hub_ratios if model == "centre-held-plate" else (None,)):
+            kw = {} if model in physics.MEMBRANE_MODELS else {"nu": nu}
+            if hub is not None:
+                kw["hub_ratio"] = hub
+            for md in physics.ladder(model, max_m=max_m, max_n=max_n, **kw):
+                rows.append((model, md.m, md.n, tuple(md.circle_radii_over_a), hub))
+    return rows
+
+
+def build_mode_table(max_m: int = 8, max_n: int = 6, nu: float = 0.3,
+                     hub_ratios=DEFAULT_HUB_RATIOS) -> dict:
+    """Every mode of every circular model (n up to max_n in its own convention) as JSON data."""
+    rows = _ladder_rows(CIRCULAR_MODELS, max_m, max_n, nu, hub_ratios)
+    return {"version": _TABLE_VERSION, "max_m": max_m, "max_n": max_n, "nu": nu,
+            "hub_ratios": list(hub_ratios),
+            "modes": [[mo, hub, m, n, list(r)] for mo, m, n, r, hub in rows]}
+
+
+def write_mode_table(path=MODE_TABLE, **kw) -> None:
+    from ._atomic import write_text
+
+    write_text(path, json.dumps(build_mode_table(**kw), separators=(",", ":")) + "\n")
+
+
+@functools.lru_cache(maxsize=1)
+def _stored_table():
+    try:
+        d = json.loads(MODE_TABLE.read_text())
+    except (OSError, ValueError):
+        return None
+    return d if d.get("version") == _TABLE_VERSION else None
+
+
+def _rows(models, max_m, max_n, nu, hub_ratios) -> list:
+    d = _stored_table()
+    if (d is not None and max_m <= d["max_m"] and max_n <= d["max_n"] and abs(nu - d["nu"]) < 1e-12
+            and set(hub_ratios) <= set(d["hub_ratios"])):
+        return [(mo, m, n, tuple(r), hub) for mo, hub, m, n, r in d["modes"]
+                if mo in models and m <= max_m and n <= max_n
+                and (mo != "centre-held-plate" or hub in hub_ratios)]
+    return _ladder_rows(models, max_m, max_n, nu, hub_ratios)
+
+
+@functools.lru_cache(maxsize=32)
+def _table(models: tuple, max_m: int, max_n: int, nu: float, hub_ratios: tuple) -> _Table:
+    rows = _rows(models, max_m, max_n, nu, hub_ratios)
+    labels = {}
+    for model, m, n, _, _ in rows:
+        labels.setdefault((model, m, n), 0)
+        labels[(model, m, n)] += 1
+    key_index = {k: i for i, k in enumerate(labels)}
+    kmax = max(1, max(len(r[3]) for r in rows))
+    radii = np.full((len(rows), kmax), np.nan)
+    for i, r in enumerate(rows):
+        radii[i, :len(r[3])] = r[3]
+    return _Table(tuple(r[0] for r in rows), np.array([r[1] for r in rows]),
+                  np.array([r[2] for r in rows]), np.array([len(r[3]) for r in rows]), radii,
+                  np.array([-math.log(labels[(r[0], r[1], r[2])]) for r in rows]),
+                  np.array([key_index[(r[0], r[1], r[2])] for r in rows]))
+
+
+def _p_detect(r_pred: np.ndarray) -> np.ndarray:
+    """Chance that geometry finds a predicted circle at r/a: lower in the dead centre (a sand
+    blob) and within ~0.1 a of the rim, where the rim's own sand, its shadow or the clamp ring
+    and the plate mask's margin hide it."""
+    p = np.full(r_pred.shape, 0.92)
+    p = np.where(r_pred < 0.12, 0.5, p)
+    return np.where(r_pred > 0.86, np.interp(r_pred, [0.86, 0.95, 1.0], [0.92, 0.35, 0.25]), p)
+
+
+def _assign(match: np.ndarray, miss: np.ndarray, extra: np.ndarray):
+    """Best order-preserving assignment, vectorised over hypotheses.
+
+    match (H, J, K), miss (H, K), extra (H, J): log-likelihood terms. Returns the best total
+    (H,) and the back-pointer table to trace one hypothesis (0 match, 1 extra, 2 miss).
+    """
+    h, j_n, k_n = match.shape
+    d = np.full((j_n + 1, k_n + 1, h), -np.inf)
+    ptr = np.zeros((j_n + 1, k_n + 1, h), dtype=np.int8)
+    d[0, 0] = 0.0
+    for k in range(1, k_n + 1):
+        d[0, k] = d[0, k - 1] + miss[:, k - 1]
+        ptr[0, k] = 2
+    for j in range(1, j_n + 1):
+        d[j, 0] = d[j - 1, 0] + extra[:, j - 1]
+        ptr[j, 0] = 1
+        for k in range(1, k_n + 1):
+            cand = np.stack([d[j - 1, k - 1] + match[:, j - 1, k - 1], d[j - 1, k] + extra[:, j - 1],
+                             d[j, k - 1] + miss[:, k - 1]])
+            ptr[j, k] = np.argmax(cand, axis=0)
+            d[j, k] = np.max(cand, axis=0)
+    return d[j_n, k_n], ptr
+
+
+def _trace(ptr: np.ndarray, i: int, j_n: int, k_n: int, k_real: int):
+    matched, missed, extra = [], [], []
+    j, k = j_n, k_n
+    while j > 0 or k > 0:
+        step = ptr[j, k, i]
+        if step == 0:
+            matched.append((j - 1, k - 1))
+            j, k = j - 1, k - 1
+        elif step == 1:
+            extra.append(j - 1)
+            j -= 1
+        else:
+            if k - 1 < k_real:
+                missed.append(k - 1)
+            k -= 1
+    return matched[::-1], sorted(missed), sorted(extra)
+
+
+def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
+                  m: np.ndarray) -> np.ndarray:
+    """Rim, clamp-ring and centre cues: soft likelihoods per hypothesis."""
+    out = np.zeros(len(nodal_rim))
+    q = meas.rim_is_nodal
+    if q is not None:
+        q = float(q)
+        p_nodal = 0.15 + 0.7 * q       # P(cue | nodal rim)
+        out += np.where(nodal_rim, math.log(p_nodal), math.log(1.0 - p_nodal))
+    if meas.clamp_ring is not None:
+        # A clamped edge needs a visible ring or hoop; a simply supported or free edge has none
+        # on top. A free-edged membrane is held in some frame we cannot predict: neutral.
+        p_ring = np.where(np.isin(model, ("clamped-membrane", "clamped-plate")), 0.8,
+                          np.where(model == "free-membrane", 0.5, 0.2))
+        out += np.log(p_ring if meas.clamp_ring else 1.0 - p_ring)
+    if meas.centre_blob is not None and meas.particles in (None, "nodes"):
+        held = model == "centre-held-plate"
+        # m = 0: the centre is an antinode unless the plate is held there.
+        p_m0 = np.where(held, 0.85, 0.1)
+        p_hi = np.where(held, 0.6, 0.5)   # m >= 1: the centre is nodal anyway; a bolt tips it
+        p = np.where(m == 0, p_m0, p_hi)
+        out += np.log(p if meas.centre_blob else 1.0 - p)
+    return out
+
+
+def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int = 6,
+             nu: float = 0.3, hub_ratios=DEFAULT_HUB_RATIOS, model_prior=None,
+             radius_floor_over_a: float = 0.007, m_sharpness: float = 15.0, m_floor: float = 0.002,
+             n_alternatives: int = 3, max_ellipticity: float = 0.15,
+             min_angular_purity: float = 0.2, max_z: float = 5.0) -> Identification:
+    """Posterior over (model, m, n) from a :class:`Measurement` (or anything with the
+    attributes of ``geometry.NodalGeometry``).
+
+    models: candidate model names (physics.CIRCULAR_MODELS); max_m, max_n: ladder size (n in
+    each model's convention); nu: Poisson ratio of the plates; hub_ratios: centre-held variants
+    (None = point support); model_prior: {model: weight}; radius_floor_over_a: uncertainty added
+    in quadrature to each measured radius (model error, plate imperfection); m_sharpness: how
+    strongly a difference of m_scores counts (P ~ exp(m_sharpness * score)); m_floor: evidence
+    floor (relative to the best m) so that no m is ruled out. A pattern is
+    ``not_a_single_mode`` when the best hypothesis still leaves a radius more than ``max_z`` sigma off, leaves two strong circles
+    unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity`` or the angular
+    purity falls below ``min_angular_purity``.
+    """
+    meas = measurement if isinstance(measurement, Measurement) else Measurement.from_geometry(measurement)
+    models = tuple(models)
+    for mo in models:
+        if mo not in CIRCULAR_MODELS:
+            raise ValueError(f"models: unknown circular model {mo!r}")
+    if not models:
+        raise ValueError("models: at least one model is needed")
+    prior = dict(DEFAULT_MODEL_PRIOR)
+    if model_prior:
+        prior.update({str(k): float(v) for k, v in model_prior.items()})
+    counted_m = meas.counted_m
+    base = Identification(status=STATUS_NO_PATTERN, nodal_diameters=counted_m,
+                          nodal_circles=meas.n_circles)
+    if counted_m is None and meas.n_circles == 0:
+        base.reason = "no nodal diameters or circles were measured"
+        return base
+
+    tab = _table(models, int(max_m), int(max_n), float(nu), tuple(hub_ratios))
+    kmax = tab.radii.shape[1]
+    r = meas.radii_over_a
+    J = len(r)
+    sigma = np.sqrt(meas.radii_std_over_a ** 2 + radius_floor_over_a ** 2)     # (J,)
+    pred = tab.radii                                                           # (H, K)
+    valid = ~np.isnan(pred)
+    pdet = _p_detect(np.nan_to_num(pred, nan=0.5))
+    with np.errstate(invalid="ignore"):
+        z = (r[None, :, None] - pred[:, None, :]) / sigma[None, :, None]       # (H, J, K)
+    match = np.where(valid[:, None, :],
+                     np.log(pdet)[:, None, :] - 0.5 * z ** 2
+                     - np.log(sigma * math.sqrt(2 * math.pi))[None, :, None], -np.inf)
+    miss = np.where(valid, np.log1p(-pdet), 0.0)
+    nodal_rim = np.isin(np.array(tab.model), NODAL_RIM_MODELS)
+    # Clutter: a partial circle, or one much weaker than the others (a ring of haze, a shadow),
+    # is easily spurious; one hugging a nodal rim is likely the rim's own sand or clamp ring.
+    rel = meas.strength / max(float(np.median(meas.strength)), 1e-9) if J else meas.strength
+    clutter = 0.02 + 0.5 * (1.0 - meas.coverage) + 0.3 * np.clip(1.0 - rel / 0.7, 0.0, 1.0)  # (J,)
+    # Likewise sand ringing a centre bolt or clamped hub (the plate is held still there) is not
+    # a nodal circle of the centre-held plate's convention.
+    held = (np.array(tab.model) == "centre-held-plate")[:, None] & (r[None, :] < 0.2)
+    extra = np.log(np.where((nodal_rim[:, None] & (r[None, :] > 0.93)) | held, 0.5, clutter[None, :]))
+    radii_ll, ptr = _assign(match, miss, extra)
+
+    m_ll = meas.m_log_evidence(int(max_m), m_sharpness, m_floor)
+    log_post = (radii_ll + m_ll[tab.m] + tab.log_variant
+                + np.log([max(prior.get(mo, 1.0), 1e-12) for mo in tab.model])
+                + _edge_log_lik(meas, nodal_rim, np.array(tab.model), tab.m))
+    log_post -= log_post.max()
+    p = np.exp(log_post)
+    p /= p.sum()
+
+    # Pick the (m, n) label with the most posterior mass first (the free and centre-held plates
+    # share labels), then the model and its best variant within that label.
+    n_groups = int(tab.group.max()) + 1
+    p_group = np.bincount(tab.group, weights=p, minlength=n_groups)
+    label = tab.m * 1000 + tab.n
+    _, label_idx = np.unique(label, return_inverse=True)
+    p_labels = np.bincount(label_idx, weights=p)
+    in_label = label_idx == int(np.argmax(p_labels))
+    groups_in_label = np.zeros(n_groups, dtype=bool)
+    groups_in_label[tab.group[in_label]] = True
+    g_best = int(np.argmax(np.where(groups_in_label, p_group, -1.0)))
+    best_i = int(np.argmax(np.where(tab.group == g_best, p, -1.0)))
+    best_model, best_m, best_n = tab.model[best_i], int(tab.m[best_i]), int(tab.n[best_i])
+    model_arr = np.array(tab.model)
+    p_label = float(p_labels.max())
+    p_model = float(p[model_arr == best_model].sum())
+    p_counts = float(p[(tab.m == best_m) & (tab.k == tab.k[best_i])].sum())
+    p_edge = float(p[nodal_rim == nodal_rim[best_i]].sum())
+
+    k_real = int(tab.k[best_i])
+    matched, missed, extra_idx = _trace(ptr, best_i, J, kmax, k_real)
+    pr = pred[best_i, :k_real]
+    res = [r[j] - pr[k] for j, k in matched]
+    zs = [abs(res[i]) / sigma[j] for i, (j, _) in enumerate(matched)]
+    alts, seen = [], {(best_model, best_m, best_n)}
+    for g in np.argsort(-p_group):
+        i = int(np.nonzero(tab.group == g)[0][0])
+        key = (tab.model[i], int(tab.m[i]), int(tab.n[i]))
+        if key in seen:
+            continue
+        seen.add(key)
+        alts.append({"model": key[0], "m": key[1], "n": key[2], "score": round(float(p_group[g]), 4)})
+        if len(alts) >= n_alternatives:
+            break
+
+    # The posterior only ranks the modes we know; a pattern that fits its best mode badly
+    # (a missed interior circle, an unexplained strong circle, a radius several sigma off) may
+    # be none of them, so the confidence also carries how clean the fit is.
+    strong = (meas.coverage >= 0.5) & (meas.strength > 0)
+    n_missed_inner = sum(1 for k in missed if 0.12 <= pr[k] <= 0.94)
+    fit = (0.75 ** n_missed_inner) * (0.8 ** sum(1 for j in extra_idx if strong[j]))
+    if zs:
+        fit *= math.exp(-0.5 * max(0.0, max(zs) - 3.0) ** 2)
+        # Circles seen over a small part of their circumference are weaker evidence of the mode.
+        cov = float(np.mean([meas.coverage[j] for j, _ in matched]))
+        fit *= 0.6 + 0.4 * min(1.0, max(0.0, (cov - 0.3) / 0.5))
+    out = Identification(
+        status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
+        nodal_circles=meas.n_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,
+        counts_confidence=p_counts, edge_confidence=p_edge,
+        residual_over_a=float(np.sqrt(np.mean(np.square(res)))) if res else None,
+        predicted_radii_over_a=tuple(float(x) for x in pr), matched=matched, missed=missed,
+        extra=extra_idx, max_z=float(max(zs)) if zs else None, alternatives=alts)
+
+    # Honest status: is this one clean mode at all?
+    why = []
+    strong_extra = [j for j in extra_idx if strong[j]]
+    if zs and max(zs) > max_z:
+        why.append(f"a circle at r/a = {r[matched[int(np.argmax(zs))][0]]:.3f} is "
+                   f"{max(zs):.1f} sigma from the best model's radius")
+    if len(strong_extra) >= 2:
+        why.append(f"{len(strong_extra)} circles (r/a = "
+                   f"{', '.join(f'{r[j]:.3f}' for j in strong_extra)}) fit no single mode")
+    ell = meas.ellipticity[strong]
+    if ell.size and ell.max() > max_ellipticity:
+        why.append(f"a nodal circle is elliptical ({ell.max():.2f})")
+    if meas.angular_purity is not None and meas.angular_purity < min_angular_purity:
+        why.append(f"the angular profile is not a single harmonic (purity {meas.angular_purity:.2f})")
+    if why:
+        out.best_guess = {"model": best_model, "m": best_m, "n": best_n,
+                          "score": round(p_label, 4)}
+        out.status, out.reason = STATUS_NOT_A_MODE, "; ".join(why)
+        # Keep the guess as the first alternative, with a confidence that says "don't trust".
+        out.alternatives = [out.best_guess] + alts[: max(0, n_alternatives - 1)]
+        out.confidence = min(p_label, 0.2) * 0.5
+        out.model, out.m, out.n = None, None, None
+    return out

@@ -1,0 +1,265 @@
+"""``analyse()``: photo -> rectification -> top view -> sand mask -> nodal geometry -> mode.
+
+Each stage is a pure function in its own module (rectify, segment, geometry, identify); this
+module only composes them and turns every outcome into a :class:`~chladni_vision.result.Result`.
+``run_stages()`` returns every intermediate (for notebooks, overlays and benchmarks);
+``analyse()`` returns only the Result.
+
+    >>> from chladni_vision.pipeline import run_stages
+    >>> st = run_stages("photo.jpg", rig="rig.json")
+    >>> st.top.image, st.sand.mask, st.geometry.circles, st.identification.alternatives
+
+Exceptions: only ChladniError subclasses, for unreadable photos and invalid rig / camera
+files (and a camera whose image size is not an exact scaling of the photo's). A photo that is
+read but shows no plate, no pattern or no clean mode is a Result with a non-ok status.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+from . import result as R
+from .result import Result
+
+#: Rim radius in the top view, px. A ~1200 px top view resolves r/a to ~1e-3 per pixel, far
+#: below the circles' widths, and keeps the warp and the polar analysis cheap.
+TOP_RADIUS_PX = 600
+
+
+@dataclass
+class Stages:
+    """Every intermediate of one analysis; stages that did not run are None."""
+
+    photo: object = None            # io.Photo (grey unless colour was needed)
+    rig: object = None              # formats.Rig or None
+    camera: object = None           # formats.Camera scaled to the photo, or None
+    rect: object = None             # rectify.Rectification
+    top: object = None              # rectify.TopView
+    sand: object = None             # segment.SandMask
+    geometry: object = None         # geometry.NodalGeometry
+    measurement: object = None      # identify.Measurement
+    identification: object = None   # identify.Identification
+    result: Result | None = None
+    timings_ms: dict = field(default_factory=dict)
+
+
+def load_inputs(photo, rig=None, camera=None, *, color: bool = False):
+    """(Photo, Rig | None, Camera | None): decode the photo once, validate the files, and scale
+    the camera to the photo (FormatError naming the camera file when it is no exact scaling)."""
+    from .formats import load_camera, load_rig
+    from .io import as_photo
+
+    rig_obj = None if rig is None else load_rig(rig)
+    cam_obj = None if camera is None else load_camera(camera)
+    ph = as_photo(photo, color=color)
+    if cam_obj is not None:
+        cam_path = camera if isinstance(camera, (str, os.PathLike)) else None
+        cam_obj = cam_obj.scaled_to(ph.size, path=cam_path)
+    return ph, rig_obj, cam_obj
+
+
+def _rect_status(rect, rig) -> str:
+    st = getattr(rect, "status", None)
+    if st:
+        return st
+    reason = (rect.reason or "").lower()
+    # A rim finder that sees no circle says "not circular"; with a rig that declares a circular
+    # plate that only means the rim was not found.
+    circular_rig = rig is not None and rig.plate.shape == "circle"
+    if "not circular" in reason and not circular_rig:
+        return R.STATUS_NOT_CIRCULAR
+    if rig is not None and (rig.markers is not None or rig.board is not None) and rect.method != "rim":
+        return R.STATUS_NO_MARKERS
+    return R.STATUS_NO_PLATE
+
+
+def _file_name(photo) -> str | None:
+    if isinstance(photo, (str, os.PathLike)):
+        return os.path.basename(os.fspath(photo))
+    return getattr(photo, "path", None) and os.path.basename(photo.path)
+
+
+def _plate_block(rect, rig) -> dict:
+    radius_mm = rect.radius_mm
+    if radius_mm is None and rig is not None and rig.plate.shape == "circle":
+        radius_mm = rig.plate.radius_mm
+    c = rect.plate_center_px
+    return {"shape": "circle",
+            "center_px": None if c is None else [round(float(c[0]), 2), round(float(c[1]), 2)],
+            "radius_px": None if rect.plate_radius_px is None else round(float(rect.plate_radius_px), 2),
+            "radius_mm": None if radius_mm is None else float(radius_mm)}
+
+
+def _mapping_details(rect) -> dict:
+    """What overlay.draw_overlay needs to draw on the photo without re-running the stages."""
+    cam = rect.camera
+    return {"H_plate_from_img": rect.H_plate_from_img.tolist(), "units": rect.units,
+            "radius": rect.radius, "center_mm": list(rect.center_mm),
+            "camera": None if cam is None else {"image_size": list(cam.image_size), "K": cam.K.tolist(),
+                                                "dist": list(map(float, cam.dist))}}
+
+
+def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: float = TOP_RADIUS_PX,
+               identify_kw: dict | None = None) -> Stages:
+    """Run every stage; never raises for a photo that was read (see the module docstring).
+
+    photo: path, io.Photo or array (grey or BGR); rig, camera: paths, dicts or loaded objects;
+    models: candidate model names (default physics.CIRCULAR_MODELS); top_radius_px: rim radius
+    of the top view; identify_kw: more keyword arguments for identify.identify.
+    """
+    t_all = time.perf_counter()
+    st = Stages()
+    tm = st.timings_ms
+
+    def lap(name, t0):
+        tm[name] = round((time.perf_counter() - t0) * 1e3, 2)
+
+    t0 = time.perf_counter()
+    st.photo, st.rig, st.camera = load_inputs(photo, rig, camera)
+    lap("read", t0)
+    res = Result(file=_file_name(photo))
+    st.result = res
+
+    def finish(status=None, error=None):
+        if status is not None:
+            res.status, res.error = status, error
+        tm["total"] = round((time.perf_counter() - t_all) * 1e3, 2)
+        res.details["timings_ms"] = dict(tm)
+        return st
+
+    if st.rig is not None and st.rig.plate.shape != "circle" and st.rig.markers is None \
+            and st.rig.board is None:
+        return finish(R.STATUS_NOT_CIRCULAR,
+                      f"the rig's plate is a {st.rig.plate.shape}; only circular plates are analysed")
+
+    from .rectify import rectify, top_view
+
+    grey = st.photo.grey()
+    t0 = time.perf_counter()
+    st.rect = rectify(grey, rig=st.rig, camera=st.camera)
+    lap("rectify", t0)
+    rect = st.rect
+    res.rectification = rect.summary()
+    if not rect:
+        return finish(_rect_status(rect, st.rig), rect.reason or "the plate was not found")
+    res.plate = _plate_block(rect, st.rig)
+    res.details["mapping"] = _mapping_details(rect)
+    if rect.details:
+        res.details["rectify"] = {k: v for k, v in rect.details.items() if _small(v)}
+    if st.rig is not None and st.rig.plate.shape != "circle":
+        res.plate["shape"] = st.rig.plate.shape
+        return finish(R.STATUS_NOT_CIRCULAR,
+                      f"the rig's plate is a {st.rig.plate.shape}; only circular plates are analysed")
+
+    t0 = time.perf_counter()
+    st.top = top_view(grey, rect, radius_px=top_radius_px)
+    lap("top_view", t0)
+
+    from .segment import segment
+
+    t0 = time.perf_counter()
+    st.sand = segment(st.top.image, st.top.center_px, st.top.radius_px)
+    if not st.sand and getattr(st.sand, "wants_color", False) and not st.photo.is_color \
+            and isinstance(photo, (str, os.PathLike)):
+        # Coloured sand on a plate of the same brightness: only then pay for a colour decode.
+        from .io import read_photo
+
+        colour = read_photo(photo, color=True)
+        st.sand = segment(top_view(colour.image, rect, radius_px=top_radius_px).image,
+                          st.top.center_px, st.top.radius_px)
+        tm["colour"] = True
+    lap("segment", t0)
+    res.particles = getattr(st.sand, "particles", None)
+    res.details["segment"] = {"coverage": _round(getattr(st.sand, "coverage", None), 4)}
+    if not st.sand:
+        return finish(getattr(st.sand, "status", None) or R.STATUS_NO_PATTERN,
+                      getattr(st.sand, "reason", None) or "no sand pattern was found on the plate")
+
+    from .geometry import measure
+
+    t0 = time.perf_counter()
+    st.geometry = measure(st.sand, st.top.center_px, st.top.radius_px)
+    lap("geometry", t0)
+    geom = st.geometry
+    _fill_geometry(res, geom)
+    if not geom:
+        return finish(getattr(geom, "status", None) or R.STATUS_NO_PATTERN,
+                      getattr(geom, "reason", None) or "no nodal lines were found in the sand")
+
+    from .identify import Measurement, identify
+    from .physics import CIRCULAR_MODELS
+
+    t0 = time.perf_counter()
+    st.measurement = Measurement.from_geometry(geom)
+    st.identification = ident = identify(st.measurement, models=models or CIRCULAR_MODELS,
+                                         **(identify_kw or {}))
+    lap("identify", t0)
+    res.details["identify"] = ident.details()
+    res.m, res.n, res.model = ident.m, ident.n, ident.model
+    res.confidence = round(float(ident.confidence), 4)
+    res.alternatives = ident.alternatives
+    if ident.nodal_diameters is not None:
+        res.nodal_diameters = ident.nodal_diameters
+    if not ident:
+        return finish(ident.status, _sentence(ident.reason) or "no single mode fits the pattern")
+    return finish()
+
+
+def analyse(photo, rig=None, camera=None, **kw) -> Result:
+    """Analyse one photo: ``chladni_vision.analyse(path_or_array, rig=None, camera=None)``.
+
+    Returns a Result (``to_dict()`` is the ``chladni analyse --json`` object, docs/formats.md);
+    raises ChladniError only for unreadable or invalid inputs. Keyword arguments go to
+    :func:`run_stages`.
+    """
+    return run_stages(photo, rig, camera, **kw).result
+
+
+# ------------------------------------------------------------------------------ helpers
+
+def _fill_geometry(res: Result, geom) -> None:
+    circles = list(getattr(geom, "circles", []) or [])
+    diameters = list(getattr(geom, "diameters", []) or [])
+    if getattr(geom, "m", None) is not None:
+        res.nodal_diameters = int(geom.m)
+    res.nodal_circles = len(circles)
+    res.circle_radii_over_a = sorted(round(float(c.radius_over_a), 5) for c in circles)
+    res.diameter_angles_deg = sorted(round(float(d.angle_deg) % 180.0, 3) for d in diameters)
+    res.details["geometry"] = {
+        "phi_deg": _round(getattr(geom, "phi_deg", None), 3),
+        "m_scores": {int(k): _round(v, 4) for k, v in (getattr(geom, "m_scores", {}) or {}).items()},
+        "rim_is_nodal": getattr(geom, "rim_is_nodal", None),
+        "centre_blob": getattr(geom, "centre_blob", None),
+        "angular_purity": _round(getattr(geom, "angular_purity", None), 4),
+        "circles": [{k: _round(getattr(c, k, None), 5) for k in
+                     ("radius_over_a", "radius_std_over_a", "ellipticity", "center_offset_over_a",
+                      "coverage", "strength")} for c in sorted(circles, key=lambda c: c.radius_over_a)],
+        "diameters": [{k: _round(getattr(d, k, None), 4) for k in ("angle_deg", "strength", "coverage")}
+                      for d in diameters],
+    }
+    if not geom and getattr(geom, "reason", None):
+        res.details["geometry"]["reason"] = geom.reason
+
+
+def _round(v, nd):
+    try:
+        return None if v is None else round(float(v), nd)
+    except (TypeError, ValueError):
+        return v
+
+
+def _small(v) -> bool:
+    """Keep JSON-friendly scalars and short lists in details (no arrays of pixels)."""
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return True
+    if isinstance(v, (list, tuple)):
+        return len(v) <= 16 and all(isinstance(x, (str, int, float, bool)) or x is None for x in v)
+    return False
+
+
+def _sentence(reason: str | None) -> str | None:
+    if not reason:
+        return None
+    reason = reason[0].upper() + reason[1:]
+    return reason if reason.endswith(".") else reason + "."

@@ -1,0 +1,261 @@
+"""identify: (m, n) and the model from synthetic Measurements made from physics plus noise."""
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+import pytest
+
+from chladni_vision import physics
+from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
+                                     identify)
+
+SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
+
+
+def _measure(model, m, n, rng, *, sigma=SIGMA, hub_ratio=None, drop=(), ring=True, m_weight=0.9,
+             rim=True, blob=True):
+    """A Measurement as a good geometry stage would report the mode, with radius noise."""
+    kw = {"hub_ratio": hub_ratio} if hub_ratio is not None else {}
+    mode = physics.get_mode(model, m, n, **kw)
+    r = np.array(mode.circle_radii_over_a)
+    r = np.delete(r, list(drop)) + rng.normal(0.0, sigma, len(r) - len(drop))
+    # Comb correlations as geometry reports them: the true m highest, its neighbours and its
+    # double (a comb of 2m fits every other line) well below.
+    scores = {k: 0.15 for k in range(13)}
+    scores.update({m + 1: m_weight - 0.25, 2 * m: m_weight - 0.3})
+    if m > 0:
+        scores[m - 1] = m_weight - 0.2
+    scores[0] = 0.0 if m > 0 else 0.6
+    scores[m] = m_weight
+    return mode, Measurement(
+        m_scores=scores, radii_over_a=r, radii_std_over_a=np.full(len(r), sigma),
+        coverage=np.full(len(r), 0.95),
+        rim_is_nodal=(model in NODAL_RIM_MODELS) if rim else None,
+        centre_blob=(model == "centre-held-plate" and m == 0) or m >= 3 if blob else None,
+        clamp_ring=model.endswith("membrane") or model == "clamped-plate" if ring else None)
+
+
+CASES = [(model, m, n) for model, modes in {
+    "clamped-membrane": [(0, 2), (1, 2), (2, 3), (4, 2), (6, 4)],
+    "free-membrane": [(0, 1), (2, 2), (3, 3), (5, 2)],
+    "clamped-plate": [(0, 1), (1, 2), (3, 1), (5, 3)],
+    "simply-supported-plate": [(0, 1), (2, 2), (4, 1), (6, 3)],
+    "free-plate": [(0, 1), (2, 1), (3, 3), (6, 2)],
+    "centre-held-plate": [(0, 1), (1, 1), (4, 2), (6, 4)],
+}.items() for m, n in modes]
+
+
+@pytest.mark.parametrize("model,m,n", CASES)
+def test_right_mode_with_high_confidence(model, m, n):
+    rng = np.random.default_rng(zlib.crc32(f"{model}{m}{n}".encode()))
+    mode, meas = _measure(model, m, n, rng)
+    idf = identify(meas)
+    assert idf, idf.reason
+    assert (idf.m, idf.n) == (m, n)
+    assert idf.nodal_circles == mode.nodal_circles and idf.nodal_diameters == m
+    if model in ("free-plate", "centre-held-plate") and m >= 1:  # identical for m >= 1
+        assert idf.model in ("free-plate", "centre-held-plate")
+    else:
+        assert idf.model == model
+    # Every cue present: the clamped membrane / simply supported pair is split by the clamp ring
+    # only (4 : 1), the others by their radii.
+    floor = 0.65 if model in ("clamped-membrane", "simply-supported-plate") else 0.85
+    assert idf.confidence >= floor
+    assert idf.residual_over_a is not None and idf.residual_over_a < 4 * SIGMA
+    assert idf.max_z < 4.5
+
+
+@pytest.mark.parametrize("m,k", [(0, 1), (2, 2), (3, 1), (5, 3)])
+def test_membrane_vs_simply_supported_is_said_to_be_ambiguous(m, k):
+    """Without the clamp-ring cue the two models' radii agree to < 0.006 a: the counts are
+    sure, the model and hence the label (n = k + 1 or k) are not."""
+    rng = np.random.default_rng(7 + m)
+    _, meas = _measure("clamped-membrane", m, k + 1, rng, ring=False)
+    idf = identify(meas)
+    assert idf and idf.m == m
+    assert idf.model in ("clamped-membrane", "simply-supported-plate")
+    assert idf.n == (k + 1 if idf.model == "clamped-membrane" else k)
+    assert idf.counts_confidence > 0.9
+    assert 0.3 < idf.model_confidence < 0.75
+    assert idf.confidence < 0.75
+    assert {a["model"] for a in idf.alternatives[:1]} <= {"clamped-membrane", "simply-supported-plate"}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_noise_sweep_exact_on_every_model(seed):
+    """Radius noise at the test level on random modes of every model: exact labels."""
+    rng = np.random.default_rng(100 + seed)
+    wrong = []
+    for model in physics.CIRCULAR_MODELS:
+        for mode in rng.choice(physics.ladder(model, max_m=6, max_n=4), 6, replace=False):
+            if mode.nodal_circles == 0:  # without circles only the cues speak (tested below)
+                continue
+            _, meas = _measure(model, mode.m, mode.n, rng, hub_ratio=mode.hub_ratio)
+            idf = identify(meas)
+            if (idf.m, idf.n) != (mode.m, mode.n):
+                wrong.append((model, mode.label, idf.model, idf.m, idf.n, round(idf.confidence, 2)))
+    assert not wrong
+
+
+def test_missed_circle_lowers_confidence_or_is_flagged():
+    rng = np.random.default_rng(3)
+    _, full = _measure("clamped-plate", 2, 3, rng, sigma=0.002)
+    _, missing = _measure("clamped-plate", 2, 3, np.random.default_rng(3), sigma=0.002, drop=(1,))
+    a, b = identify(full), identify(missing)
+    assert (a.m, a.n) == (2, 3) and a.confidence > 0.9
+    assert b.confidence < a.confidence - 0.1
+    if (b.m, b.n) == (2, 3):
+        assert b.missed == [1]
+    else:
+        assert b.confidence < 0.5
+
+
+def test_ambiguous_diameters_give_low_confidence():
+    meas = Measurement(m_scores={2: 0.5, 3: 0.5}, radii_over_a=[], rim_is_nodal=True)
+    idf = identify(meas)
+    assert idf.confidence < 0.5
+    assert idf.m in (2, 3)
+
+
+def test_radii_overrule_a_wrong_count_of_diameters():
+    """m_scores lean to 3 but the radii are those of (2, 3) of the clamped plate."""
+    rng = np.random.default_rng(5)
+    mode, meas = _measure("clamped-plate", 2, 3, rng, sigma=0.002)
+    meas.m_scores = {2: 0.4, 3: 0.6}
+    idf = identify(meas)
+    assert (idf.m, idf.n, idf.model) == (2, 3, "clamped-plate")
+
+
+def test_superposition_radii_are_not_a_single_mode():
+    meas = Measurement(m_scores={2: 1.0}, radii_over_a=[0.2, 0.31, 0.52, 0.58, 0.9],
+                       radii_std_over_a=[0.003] * 5, rim_is_nodal=True)
+    idf = identify(meas)
+    assert not idf
+    assert idf.status == "not_a_single_mode" and "fit no single mode" in idf.reason
+    assert idf.m is None and idf.confidence < 0.15
+    assert idf.alternatives and idf.best_guess is not None
+    assert idf.nodal_circles == 5 and idf.nodal_diameters == 2
+
+
+def test_elliptical_circle_and_impure_angles_are_not_a_single_mode():
+    mode = physics.get_mode("free-plate", 2, 1)
+    meas = Measurement(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, ellipticity=[0.3])
+    assert identify(meas).status == "not_a_single_mode"
+    meas = Measurement(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, angular_purity=0.1)
+    idf = identify(meas)
+    assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
+@pytest.mark.parametrize("m", [0, 2, 5])
+def test_rim_only_pattern_is_ambiguous_between_nodal_rim_models(m):
+    """m diameters and a nodal rim, no interior circle: clamped membrane (m, 1), clamped or
+    simply supported plate (m, 0) all fit; the answer must not be confident."""
+    meas = Measurement(m_scores={m: 1.0}, radii_over_a=[], rim_is_nodal=True)
+    idf = identify(meas)
+    assert idf and idf.m == m and idf.model in NODAL_RIM_MODELS
+    # m = 0 is "no diameter seen", weaker evidence than lines seen (identify.M0_MAX_GAIN)
+    assert idf.counts_confidence > (0.3 if m == 0 else 0.85) and idf.edge_confidence > 0.8
+    assert idf.model_confidence < 0.6 and idf.confidence < 0.7
+
+
+def test_no_pattern():
+    idf = identify(Measurement())
+    assert not idf and idf.status == "no_pattern" and idf.confidence == 0.0
+
+
+@pytest.mark.parametrize("m,n", [(3, 1), (5, 2), (6, 1), (0, 2)])
+def test_centre_held_free_edge_named_as_free_edge(m, n):
+    """Bolted disc: no nodal rim, sand in the dead centre, hub b/a = 0.05."""
+    rng = np.random.default_rng(m * 10 + n)
+    mode, meas = _measure("centre-held-plate", m, n, rng, hub_ratio=0.05, ring=False)
+    meas.centre_blob = True
+    idf = identify(meas)
+    assert idf.model in FREE_EDGE_MODELS
+    assert idf.model in ("free-plate", "centre-held-plate")
+    assert (idf.m, idf.n) == (m, n)
+    assert idf.edge_confidence > 0.9
+
+
+def test_calibrated_confidence_on_a_noisy_population():
+    """Wrong answers (missed circles, misleading m evidence, spurious circles) sit below the
+    confidence of 95 % of the right ones for most of them."""
+    rng = np.random.default_rng(11)
+    conf, right = [], []
+    for _ in range(300):
+        model = physics.CIRCULAR_MODELS[rng.integers(6)]
+        # Patterns with circles (without any, the label rests on the cues alone: tested below).
+        mode = [md for md in physics.ladder(model, max_m=6, max_n=4) if md.nodal_circles][rng.integers(16)]
+        drop = [int(rng.integers(mode.nodal_circles))] if mode.nodal_circles > 1 and rng.random() < 0.15 else []
+        _, meas = _measure(model, mode.m, mode.n, rng, drop=drop, m_weight=float(rng.uniform(0.6, 0.95)))
+        if rng.random() < 0.1:
+            # misleading angular evidence: m + 1 scores above the true m
+            meas = Measurement(m_scores={**meas.m_scores, mode.m + 1: meas.m_scores[mode.m] + 0.05},
+                               radii_over_a=meas.radii_over_a,
+                               radii_std_over_a=meas.radii_std_over_a, rim_is_nodal=meas.rim_is_nodal,
+                               clamp_ring=meas.clamp_ring)
+        idf = identify(meas)
+        conf.append(idf.confidence)
+        right.append((idf.m, idf.n) == (mode.m, mode.n))
+    conf, right = np.array(conf), np.array(right)
+    assert right.mean() > 0.95
+    t = np.percentile(conf[right], 5)
+    assert np.mean(conf[~right] >= t) <= 0.35
+    assert np.median(conf[~right]) < np.median(conf[right]) - 0.3
+
+
+def test_from_geometry_duck_typing():
+    class C:
+        def __init__(self, r):
+            self.radius_over_a, self.radius_std_over_a, self.coverage = r, 0.002, 0.9
+            self.ellipticity, self.strength = 0.01, 1.0
+
+    class G:
+        circles = [C(0.8224)]
+        m, m_scores = 2, {2: 0.95, 4: 0.05}
+        rim_is_nodal, centre_blob, particles = False, True, "nodes"
+
+    meas = Measurement.from_geometry(G())
+    assert meas.n_circles == 1 and meas.counted_m == 2
+    idf = identify(G())
+    assert (idf.m, idf.n) == (2, 1) and idf.model in ("free-plate", "centre-held-plate")
+
+
+@pytest.mark.parametrize("kw,name", [({"radii_over_a": [0.5, -0.1]}, "radii_over_a"),
+                                     ({"radii_over_a": [0.5], "coverage": [1, 1]}, "coverage"),
+                                     ({"m_scores": {2: -1}}, "m_scores"),
+                                     ({"m": 1.5}, "m")])
+def test_malformed_measurement_names_the_parameter(kw, name):
+    with pytest.raises(ValueError, match=name):
+        Measurement(**kw)
+
+
+def test_unknown_model_names_the_parameter():
+    with pytest.raises(ValueError, match="models"):
+        identify(Measurement(m_scores={1: 1}), models=("square",))
+
+
+def test_identification_is_falsy_unless_ok():
+    assert not Identification(status="no_pattern")
+    assert Identification(status="ok")
+
+
+def test_stored_mode_table_matches_physics():
+    """The shipped radii table (chladni_vision/data) is what physics computes."""
+    from chladni_vision.identify import MODE_TABLE, _stored_table
+
+    d = _stored_table()
+    assert d is not None, f"{MODE_TABLE} missing or of another version: run write_mode_table()"
+    rng = np.random.default_rng(0)
+    rows = [d["modes"][i] for i in rng.choice(len(d["modes"]), 60, replace=False)]
+    for model, hub, m, n, radii in rows:
+        kw = {"hub_ratio": hub} if hub is not None else {}
+        mode = physics.get_mode(model, m, n, nu=d["nu"], **kw)
+        np.testing.assert_allclose(radii, mode.circle_radii_over_a, atol=1e-9, err_msg=f"{model} ({m},{n})")
+    counts = {}
+    for model, hub, *_ in d["modes"]:
+        counts[(model, hub)] = counts.get((model, hub), 0) + 1
+    for model in physics.CIRCULAR_MODELS:
+        hub = None
+        expected = len(physics.ladder(model, max_m=d["max_m"], max_n=d["max_n"]))
+        assert counts[(model, hub)] == expected, model

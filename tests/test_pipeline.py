@@ -1,0 +1,212 @@
+"""analyse() end to end on renders from chladni_vision.synthetic (small 1600 x 1200 photos)."""
+from __future__ import annotations
+
+import functools
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from chladni_vision import analyse
+from chladni_vision.errors import FormatError, UnreadableError
+from chladni_vision.pipeline import run_stages
+from chladni_vision.result import Result
+
+SIZE = (1600, 1200)
+# The simply supported plate and the clamped membrane share their nodal radii to < 0.006 a and
+# only differ in how n is counted (interior circles vs Bessel zeros): either reading is right.
+TWINS = {"clamped-membrane": "simply-supported-plate", "simply-supported-plate": "clamped-membrane"}
+
+
+@functools.lru_cache(maxsize=None)
+def _render(model, m, n, tilt=0.0, k1=-0.04, noise=1.0, grains=40000, width=0.03, markers=True,
+            hub=None, seed=0, phi=17.0, particles="nodes", superposition=None):
+    from chladni_vision.synthetic import Degradations, Pose, Sand, Scene, Superposition, default_camera, \
+        default_rig, render
+
+    sc = Scene(model=model, m=m, n=n, phi_deg=phi, hub_ratio=hub,
+               rig=default_rig(150.0) if markers else default_rig(150.0, n_tags=0),
+               camera=default_camera(SIZE, dist=(k1, 0.0, 0.0, 0.0, 0.0)),
+               pose=Pose(tilt_deg=tilt, tilt_azimuth_deg=30.0, roll_deg=8.0),
+               sand=Sand(n_grains=grains, line_width_over_a=width, particles=particles),
+               superposition=None if superposition is None else Superposition(*superposition),
+               degrade=Degradations(noise=noise))
+    return render(sc, seed=seed)
+
+
+def _decode(rend, flags=cv2.IMREAD_GRAYSCALE):
+    return cv2.imdecode(np.frombuffer(rend.jpeg, np.uint8), flags)
+
+
+def _label_ok(res, model, m, n):
+    if (res.m, res.n) == (m, n):
+        return True
+    twin = TWINS.get(model)
+    if twin and res.model == twin:  # same pattern, the twin's convention
+        return res.m == m and res.n == (n - 1 if model == "clamped-membrane" else n + 1)
+    return False
+
+
+def _check_geometry(res, truth, rend, *, radius_tol=0.01, angle_tol=2.0, centre_tol_px=3.0):
+    assert res.nodal_diameters == truth["m"]
+    assert res.nodal_circles == truth["nodal_circles"]
+    np.testing.assert_allclose(res.circle_radii_over_a, truth["circle_radii_over_a"], atol=radius_tol)
+    if truth["m"]:
+        d = (np.asarray(res.diameter_angles_deg)[:, None] - np.asarray(truth["diameter_angles_deg"])[None, :])
+        err = np.abs((d + 90.0) % 180.0 - 90.0).min(axis=0)
+        assert err.max() < angle_tol, (res.diameter_angles_deg, truth["diameter_angles_deg"])
+    c = np.asarray(res.plate["center_px"]) - np.asarray(truth["plate"]["center_px"])
+    assert np.hypot(*c) < centre_tol_px
+    assert res.plate["radius_px"] == pytest.approx(truth["plate"]["radius_px"], abs=centre_tol_px)
+
+
+CASES = [
+    # model, m, n, render options
+    ("clamped-membrane", 2, 3, {}),
+    ("clamped-membrane", 0, 3, {"tilt": 20.0}),
+    ("clamped-plate", 3, 1, {"tilt": 15.0, "noise": 3.0}),
+    ("clamped-plate", 1, 2, {}),
+    ("simply-supported-plate", 4, 2, {"tilt": 10.0}),
+    ("free-membrane", 1, 2, {"tilt": 25.0, "k1": -0.1}),
+    ("free-plate", 2, 1, {}),
+    ("free-plate", 5, 2, {"tilt": 30.0, "grains": 15000, "width": 0.045, "noise": 4.0}),
+    ("centre-held-plate", 6, 1, {"hub": 0.05}),
+    ("centre-held-plate", 4, 2, {"tilt": 20.0, "noise": 3.0}),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model,m,n,opts", CASES, ids=[f"{c[0]}-{c[1]}{c[2]}-{i}" for i, c in enumerate(CASES)])
+def test_mode_geometry_and_label(model, m, n, opts):
+    rend = _render(model, m, n, **opts)
+    res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert res.status == "ok", res.error
+    _check_geometry(res, rend.truth, rend)
+    assert _label_ok(res, model, m, n), (res.model, res.m, res.n, res.alternatives)
+    if model in ("free-plate", "centre-held-plate"):
+        assert res.model in ("free-plate", "centre-held-plate")  # named as a free-edge plate
+    if model in TWINS:
+        assert res.confidence < 0.8  # the twins are not told apart: not confidently
+    assert res.rectification["method"] == "markers" and res.rectification["markers_used"] >= 2
+    assert res.particles == "nodes"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="rectify.rim finds no rim on this render yet (no_plate); remove when it does",
+                   strict=True)
+def test_rim_only_no_markers():
+    rend = _render("clamped-plate", 2, 2, tilt=15.0, markers=False)
+    res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert res.status == "ok", res.error
+    assert res.rectification["method"] == "rim"
+    _check_geometry(res, rend.truth, rend, centre_tol_px=4.0)
+    assert (res.m, res.n, res.model) == (2, 2, "clamped-plate")
+
+
+@pytest.mark.slow
+def test_json_fields_exactly_as_the_contract(tmp_path):
+    rend = _render("clamped-membrane", 2, 3)
+    photo = tmp_path / "case000.jpg"
+    photo.write_bytes(rend.jpeg)
+    from chladni_vision.formats import save_camera, save_rig
+
+    save_rig(rend.rig, tmp_path / "case000.rig.json")
+    save_camera(rend.camera, tmp_path / "case000.camera.json")
+    res = analyse(str(photo), rig=str(tmp_path / "case000.rig.json"), camera=str(tmp_path / "case000.camera.json"))
+    d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    for key in ("file", "status", "m", "n", "nodal_diameters", "nodal_circles", "diameter_angles_deg",
+                "circle_radii_over_a", "model", "confidence", "alternatives", "plate", "rectification",
+                "particles"):
+        assert key in d
+    assert d["file"] == "case000.jpg" and d["status"] == "ok" and "error" not in d
+    assert set(d["plate"]) == {"shape", "center_px", "radius_px", "radius_mm"}
+    assert d["plate"]["radius_mm"] == 150.0
+    assert set(d["rectification"]) >= {"method", "markers_used", "residual_mm"}
+    assert all(set(a) == {"model", "m", "n", "score"} for a in d["alternatives"])
+    assert all(0.0 <= a < 180.0 for a in d["diameter_angles_deg"])
+    assert 0.0 <= d["confidence"] <= 1.0
+    assert set(d["details"]["timings_ms"]) >= {"read", "rectify", "top_view", "segment", "geometry",
+                                                "identify", "total"}
+    assert Result.from_dict(d).to_dict()["m"] == d["m"]
+
+
+@pytest.mark.slow
+def test_stages_are_exposed_and_overlay_draws(tmp_path):
+    from chladni_vision.overlay import MEASURED, draw_overlay, save_overlay
+
+    rend = _render("clamped-membrane", 2, 3)
+    st = run_stages(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert st.rect and st.top.image.shape[0] == st.top.image.shape[1]
+    assert st.sand and st.geometry and st.identification
+    img = draw_overlay(st)
+    assert img.ndim == 3 and img.dtype == np.uint8 and img.shape[0] == st.top.image.shape[0]
+    # The top-view half carries the measured circle in its colour where the circle is.
+    top = img[:, img.shape[1] - st.top.image.shape[1]:]
+    r = st.result.circle_radii_over_a[0] * st.top.radius_px
+    cx, cy = st.top.center_px
+    t = np.deg2rad(np.arange(0, 360, 7) + 3.0)
+    px = top[np.round(cy + r * np.sin(t)).astype(int), np.round(cx + r * np.cos(t)).astype(int)]
+    hit = np.all(np.abs(px.astype(int) - MEASURED) < 60, axis=1)
+    assert hit.mean() > 0.5
+    out = tmp_path / "ov.png"
+    save_overlay(out, img)
+    assert cv2.imread(str(out)).shape == img.shape
+    # The same from a Result and the photo file (how batch and the CLI draw it).
+    photo = tmp_path / "p.jpg"
+    photo.write_bytes(rend.jpeg)
+    img2 = draw_overlay(st.result, str(photo))
+    assert img2.shape[0] == img.shape[0]
+
+
+@pytest.mark.slow
+def test_blank_plate_is_no_pattern():
+    rend = _render("free-plate", 2, 1, grains=0)
+    res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert res.status in ("no_pattern", "not_a_single_mode") and res.error
+    assert res.m is None and res.confidence < 0.3
+    assert res.plate is not None and res.rectification["method"] == "markers"
+
+
+@pytest.mark.slow
+def test_superposition_is_not_a_confident_single_mode():
+    rend = _render("clamped-plate", 2, 2, superposition=(3, 1, 0.8, 40.0, 0.0))
+    res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert res.status != "ok" or res.confidence < 0.6
+
+
+def test_camera_not_a_scaling_of_the_photo_is_an_error():
+    from chladni_vision.synthetic import default_camera
+
+    img = np.zeros((1000, 1600), np.uint8)
+    with pytest.raises(FormatError, match="image_size"):
+        analyse(img, camera=default_camera((1600, 1200)))
+
+
+def test_unreadable_photo_raises(tmp_path):
+    p = tmp_path / "broken.jpg"
+    p.write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
+    with pytest.raises(UnreadableError):
+        analyse(str(p))
+
+
+def test_square_plate_rig_is_not_circular():
+    from chladni_vision.formats import Plate, Rig
+
+    rig = Rig(Plate("square", None, (0.0, 0.0), 300.0, 300.0))
+    res = analyse(np.full((600, 800), 90, np.uint8), rig=rig)
+    assert res.status == "not_circular" and res.error and not res
+
+
+def test_featureless_photo_has_no_plate():
+    """No rig: the rim finder sees no circular rim (it cannot tell "none" from "not round")."""
+    res = analyse(np.full((600, 800), 128, np.uint8))
+    assert res.status in ("no_plate", "not_circular") and res.error and res.m is None
+    assert res.to_dict()["error"] == res.error
+
+
+def test_circular_rig_without_a_rim_found_is_no_plate():
+    from chladni_vision.formats import Plate, Rig
+
+    res = analyse(np.full((600, 800), 128, np.uint8), rig=Rig(Plate("circle", 150.0)))
+    assert res.status == "no_plate" and res.error
