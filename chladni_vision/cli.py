@@ -12,7 +12,7 @@ import importlib
 import logging
 import sys
 
-from .errors import EXIT_USAGE, ChladniError
+from .errors import EXIT_INTERNAL, EXIT_USAGE, ChladniError
 
 # Order shown in --help: the three jobs users come for first.
 COMMANDS = ("analyse", "batch", "calibrate", "board", "rig", "modes", "synth", "sweep")
@@ -84,6 +84,12 @@ def main(argv=None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except Exception as exc:  # a bug: one line, not a traceback, unless --debug
+        if args.debug:
+            raise
+        print(f"chladni {args.command}: internal error ({type(exc).__name__}: {exc}); "
+              "run again with --debug for the traceback, and please report it", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

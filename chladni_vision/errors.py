@@ -10,6 +10,7 @@ EXIT_OK = 0            # a result (or every file of a batch gave one)
 EXIT_SOME_FAILED = 1   # batch: some files gave no result
 EXIT_USAGE = 2         # usage error, unreadable or invalid input
 EXIT_NO_MODE = 3       # photo read, but no mode identified
+EXIT_INTERNAL = 70     # an unexpected internal error (a bug; --debug shows the traceback)
 
 
 class ChladniError(Exception):
@@ -53,3 +54,9 @@ class ImageTooLargeError(InputError):
     """An image claims more pixels than the documented limit (a decompression bomb)."""
 
     status = "too_large"
+
+
+class ImageTooSmallError(InputError):
+    """An image too small to show a plate (e.g. 1 x 1 px): below chladni_vision.io.MIN_SIDE_PX."""
+
+    status = "too_small"

@@ -7,18 +7,24 @@ before decoding, so a decompression bomb is refused without allocating it.
 """
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ImageTooLargeError, InputError, UnreadableError
+from .errors import ImageTooLargeError, ImageTooSmallError, InputError, UnreadableError
 
 #: Largest image accepted, in pixels (documented in docs/formats.md). A
 #: 100 MP medium-format photo passes; a file claiming more is refused.
 MAX_PIXELS = 200_000_000
+
+#: Smallest side accepted, in pixels (docs/formats.md): nothing smaller can show a plate.
+MIN_SIDE_PX = 16
 
 IMAGE_EXTENSIONS = frozenset({".jpg", ".jpeg", ".jpe", ".png", ".tif", ".tiff", ".bmp", ".webp"})
 RAW_EXTENSIONS = frozenset({
@@ -65,23 +71,36 @@ def read_photo(path, color: bool = False, max_pixels: int = MAX_PIXELS) -> Photo
     _check_file(path)
     if path.suffix.lower() in RAW_EXTENSIONS:
         return _read_raw(path, color, max_pixels)
+    kind = _sniff(path)
+    if kind == "jpeg":
+        _check_jpeg_complete(path)
+    elif kind in ("png", "bmp", "webp"):
+        _check_complete(path, kind)
     w, h = _header_size(path)
     if w * h > max_pixels:
         raise ImageTooLargeError(
             f"image claims {w} x {h} = {w * h / 1e6:.0f} MP, above the limit of {max_pixels / 1e6:.0f} MP "
             "(a corrupt file or a decompression bomb)", path)
-    if path.suffix.lower() in (".jpg", ".jpeg", ".jpe") or _sniff(path) == "jpeg":
-        _check_jpeg_complete(path)
+    if min(w, h) < MIN_SIDE_PX:
+        raise ImageTooSmallError(f"image is {w} x {h} px, too small to show a plate "
+                                 f"(at least {MIN_SIDE_PX} px a side)", path)
     import cv2
 
     flags = (cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE) | cv2.IMREAD_ANYDEPTH
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # the error below says it once
     try:
-        img = cv2.imread(str(path), flags)
+        with _c_stderr() as said:
+            img = cv2.imread(str(path), flags)
     except cv2.error as exc:
         raise UnreadableError(f"cannot decode image ({exc.err.strip() if hasattr(exc, 'err') else exc})",
                               path) from None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     if img is None or img.size == 0:
-        raise UnreadableError("cannot decode image (not an image, or a format OpenCV cannot read)", path)
+        why = f": {said[0]}" if said and said[0] else ""
+        raise UnreadableError(f"cannot decode image (corrupt, or a format OpenCV cannot read{why})", path)
+    _echo(said)
     return Photo(_to_supported_depth(img, path), str(path), 16 if img.dtype == np.uint16 else 8)
 
 
@@ -134,6 +153,10 @@ def _sniff(path: Path) -> str | None:
         return "jpeg"
     if head[:8] == b"\x89PNG\r\n\x1a\n":
         return "png"
+    if head[:2] == b"BM":
+        return "bmp"
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        return "webp"
     if head[:4] in (b"II*\x00", b"MM\x00*"):
         return "tiff"
     return None
@@ -145,8 +168,9 @@ def _header_size(path: Path) -> tuple[int, int]:
 
     try:
         with warnings.catch_warnings():
-            # We enforce our own (documented) limit below; Pillow's warning would be noise.
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            # We enforce our own (documented) limit below; Pillow's warnings (bomb, corrupt
+            # EXIF) would be noise on stderr: the decode below decides.
+            warnings.simplefilter("ignore")
             saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
             try:
                 with Image.open(path) as im:
@@ -169,6 +193,58 @@ def _check_jpeg_complete(path: Path) -> None:
         raise UnreadableError("truncated JPEG (no end-of-image marker)", path)
 
 
+def _check_complete(path: Path, kind: str) -> None:
+    """A PNG ends with its IEND chunk; a BMP or WebP is as long as its header says."""
+    import struct
+
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(12)
+        fh.seek(max(0, size - 4096))
+        tail = fh.read()
+    if kind == "png":
+        complete = b"IEND" in tail
+    elif kind == "bmp":
+        complete = len(head) >= 6 and size >= struct.unpack("<I", head[2:6])[0]
+    else:  # webp: RIFF chunk size + the 8-byte RIFF header
+        complete = len(head) >= 8 and size >= struct.unpack("<I", head[4:8])[0] + 8
+    if not complete:
+        raise UnreadableError(f"truncated {kind.upper() if kind != 'webp' else 'WebP'} file "
+                              "(shorter than its header says, or no end marker)", path)
+
+
+@contextlib.contextmanager
+def _c_stderr():
+    """Capture what C libraries (libpng, libtiff, LibRaw) write to fd 2 during a decode.
+
+    Yields a list that holds the captured text (stripped, one line) afterwards. A decode
+    that fails turns it into its one-line error; one that succeeds echoes it (``_echo``),
+    so nothing is lost, but a bad file no longer prints several lines.
+    """
+    out: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real fd 2 (e.g. some embedded interpreters)
+        yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text = tmp.read(4096).decode("utf-8", "replace")
+            out.append(" ".join(text.split()))
+
+
+def _echo(said: list[str]) -> None:
+    if said and said[0]:
+        print(said[0], file=sys.stderr)
+
+
 def _to_supported_depth(img: np.ndarray, path) -> np.ndarray:
     if img.dtype in (np.uint8, np.uint16):
         return img
@@ -182,8 +258,9 @@ def _to_supported_depth(img: np.ndarray, path) -> np.ndarray:
 def _read_raw(path: Path, color: bool, max_pixels: int) -> Photo:
     import rawpy
 
+    said: list[str] = []
     try:
-        with rawpy.imread(str(path)) as raw:
+        with _c_stderr() as said, rawpy.imread(str(path)) as raw:
             w, h = raw.sizes.width, raw.sizes.height
             if w * h > max_pixels:
                 raise ImageTooLargeError(
@@ -195,7 +272,10 @@ def _read_raw(path: Path, color: bool, max_pixels: int) -> Photo:
     except ImageTooLargeError:
         raise
     except (rawpy.LibRawError, OSError, ValueError) as exc:
-        raise UnreadableError(f"cannot decode RAW file ({type(exc).__name__}: {exc})", path) from None
+        msg = exc.args[0].decode("utf-8", "replace") if exc.args and isinstance(exc.args[0], bytes) else str(exc)
+        why = f"; LibRaw: {said[0]}" if said and said[0] else ""
+        raise UnreadableError(f"cannot decode RAW file ({type(exc).__name__}: {msg}{why})", path) from None
+    _echo(said)
     import cv2
 
     img = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR if color else cv2.COLOR_RGB2GRAY)
