@@ -47,7 +47,8 @@ def fake_analyse(path, rig=None, camera=None):
 def slow_analyse(path, rig=None, camera=None):
     if os.environ.get("CHLADNI_TEST_PIDS"):  # let the kill test find the workers
         Path(os.environ["CHLADNI_TEST_PIDS"], str(os.getpid())).touch()
-    time.sleep(0.15)
+    # Long enough that a loaded CI machine cannot finish the whole batch before the signal lands.
+    time.sleep(float(os.environ.get("CHLADNI_TEST_SLOW_S", "0.15")))
     return fake_analyse(path, rig, camera)
 
 
@@ -398,15 +399,16 @@ def test_ctrl_c_stops_soon_keeps_rows_and_resumes(tmp_path):
             "if __name__ == '__main__':\n"
             "    s = run_batch(sys.argv[2], sys.argv[3], workers=2, progress=False, analyse_fn=t.slow_analyse)\n"
             "    print(json.dumps(s.to_dict()))")
+    env = {**os.environ, "CHLADNI_TEST_SLOW_S": "0.6"}  # 16 photos x 0.6 s / 2 workers ~ 5 s of work
     proc = subprocess.Popen([sys.executable, "-c", code, str(TESTS), str(d), str(out)], stdout=subprocess.PIPE,
-                            text=True)
+                            text=True, env=env)
     deadline = time.monotonic() + 60
     while _journal_lines(journal) < 2 and time.monotonic() < deadline:
         time.sleep(0.02)
     t = time.monotonic()
     proc.send_signal(signal.SIGINT)
     stdout, _ = proc.communicate(timeout=30)
-    assert time.monotonic() - t < 5.0  # the photos in flight finish, nothing new starts
+    assert time.monotonic() - t < 4.0  # the photos in flight finish, nothing new starts
     s = json.loads(stdout)
     assert s["interrupted"] and s["files"] == n and s["ok"] < n
     assert journal.exists() and len(read_csv(out)) == s["ok"] == _journal_lines(journal)
