@@ -12,14 +12,17 @@ How (docs/analysis.md, "Segmentation"):
    principal axis, so coloured sand on a plate of the same brightness still stands out.
 2. Work at ~``WORK_RADIUS_PX`` px per plate radius (INTER_AREA averages grains and JPEG noise).
 3. Which of brighter/darker is sand: the heavier tail of the fine-scale residual (sand is the
-   structured minority; light is smooth), then the background from a low (or high) block
-   percentile, hole-filled and smoothed: uneven light, vignetting and broad glare go into it.
+   structured minority; light is smooth). Specular streaks (long, straight, smooth bright
+   bands) are found by a Hough transform and subtracted. Then the background from a low (or
+   high) block percentile, hole-filled and smoothed: uneven light, vignetting and broad glare
+   go into it.
 4. Residual relative to the background (multiplicative light), then blurred into a density,
    normalised by its own high percentile (sparse grains give a low but usable density).
 5. Smooth highlights (glare, specular streaks) are removed where the residual lacks the grain
    texture that the rest of the sand shows.
-6. Polarity of the particles from the shape of the sand: thin, elongated networks are nodal
-   lines; compact, wide mounds are antinodes.
+6. Polarity of the particles from the physics (sand runs along the diameters and piles in the
+   centre; powder mounds alternate with empty nodal circles along each ray and leave the
+   centre of an m >= 1 mode bare, but heap on it for m = 0), confirmed by the shape.
 """
 from __future__ import annotations
 
@@ -129,6 +132,28 @@ def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
     return out
 
 
+def _replace_sand_blocks(grid: np.ndarray, sign: float, rounds: int = 2) -> np.ndarray:
+    """Block background values that sit toward the sand's side (``sign`` +1: brighter) of their
+    3 x 3 neighbourhood's median by more than 3 robust deviations take that median; NaN kept."""
+    from scipy import ndimage
+
+    x = np.asarray(grid, np.float64).copy()
+    ok = np.isfinite(x)
+    if ok.sum() < 9:
+        return x
+    for _ in range(rounds):
+        f = np.where(np.isfinite(x), x, np.nanmedian(x))
+        med = ndimage.median_filter(f, size=3, mode="nearest")
+        dev = sign * (x - med)
+        dd = dev[ok]
+        scale = 1.4826 * float(np.median(np.abs(dd - np.median(dd)))) + 1e-9
+        bad = ok & (dev > 3.0 * scale)
+        if not bad.any():
+            break
+        x[bad] = med[bad]
+    return x
+
+
 def _fill_smooth_upsample(grid: np.ndarray, b: int, shape, smooth_blocks: float = 1.0) -> np.ndarray:
     """Fill NaN blocks from the nearest valid block, smooth, and resize to ``shape`` so that a
     block's value sits at its centre pixel."""
@@ -182,21 +207,206 @@ def _components_shape(mask: np.ndarray, min_area: int):
     return float((compact * w).sum()), half_w, int(keep.sum())
 
 
-def _suppress_smooth_highlights(g, dens, scale, plate, sigma_d, details):
+def _texture_excess(g, scale, plate, sigma_d):
+    """Grain-scale texture (local RMS of the fine high-pass, relative to the light level) above
+    the plate's own (30th percentile): grains make it, smooth light does not."""
+    import cv2
+
+    hp = g - cv2.GaussianBlur(g, (0, 0), 1.2)
+    tex = np.sqrt(cv2.GaussianBlur(hp * hp, (0, 0), 2.0 * sigma_d)) / scale
+    t_plate = float(np.percentile(tex[::2, ::2][plate[::2, ::2]], 30))
+    return np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None))
+
+
+def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray:
+    """Running median of each row of S over ~``n_chunks * chunk`` columns, fast: medians of
+    chunks, a running median of those, linear interpolation back to every column."""
+    from scipy import ndimage
+
+    ns, nt = S.shape
+    nch = max(1, -(-nt // chunk))
+    Sp = np.pad(S, ((0, 0), (0, nch * chunk - nt)), mode="edge")
+    M = np.median(Sp.reshape(ns, nch, chunk), axis=2)
+    M = ndimage.median_filter(M, size=(1, min(n_chunks, nch)), mode="nearest")
+    pos = np.clip((np.arange(nt) - 0.5 * (chunk - 1)) / chunk, 0, nch - 1)
+    i0 = np.minimum(pos.astype(np.int64), max(nch - 2, 0))
+    w = pos - i0
+    i1 = np.minimum(i0 + 1, nch - 1)
+    return M[:, i0] * (1 - w) + M[:, i1] * w
+
+
+def _destreak(g, plate, center, Rs, ref, sand_brighter, details, *, max_bands: int = 4):
+    """Remove specular streaks (reflected tube lights, a window edge) from the work image ``g``.
+
+    A streak is a long, straight, bright band across the plate, smooth (no grain texture) and
+    usually off-centre; sand lines of a circular plate are radial or circular and grainy, and the
+    straight lines of square plates are grainy too, so smoothness is what condemns a band. Bands
+    are peaks of a Hough transform of the bright low-pass residual (normalised by the chord
+    length: a streak fills its chord). Each is sampled in a strip across it; its profile is a
+    running median along the band (sand crossing it is a small part of the window), above the
+    straight baseline between the strip's two sides. A smooth band's profile is subtracted, so
+    the sand that crosses it survives and the plate beside it is not mistaken for dark sand.
+    Returns the corrected image (or ``g`` itself).
+    """
+    import cv2
+    from skimage.transform import hough_line, hough_line_peaks
+
+    lp = cv2.GaussianBlur(g, (0, 0), max(1.0, 0.008 * Rs))
+    r = lp - ref
+    rp = r[::2, ::2][plate[::2, ::2]]
+    med = float(np.median(rp))
+    mad = 1.4826 * float(np.median(np.abs(rp - med))) + 1e-9
+    thr = max(float(np.percentile(rp, 92)), med + 3.0 * mad)
+    cand = plate & (r > thr)
+    k = 2                                          # Hough at half the work scale
+    sub = cand[::k, ::k]
+    thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
+    acc, ang, dist = hough_line(sub, thetas)
+    cx, cy = center[0] / k, center[1] / k
+    R = Rs / k
+    rho = dist[:, None] - (cx * np.cos(ang) + cy * np.sin(ang))[None, :]
+    chord = 2.0 * np.sqrt(np.clip(R * R - rho * rho, 0, None))
+    fill = np.where(chord > 0.6 * R, acc / np.maximum(chord, 1), 0.0)
+    _, pa, pd = hough_line_peaks(fill, ang, dist, min_distance=max(3, int(0.06 * R)), min_angle=6,
+                                 threshold=0.5, num_peaks=max_bands)
+    details["streak_hough"] = [float(fill.max())]
+    if len(pa) == 0:
+        return g
+    # grain-scale texture relative to the light level, above the plate's own
+    hp = g - cv2.GaussianBlur(g, (0, 0), 1.2)
+    lvl = np.abs(lp) + 1e-6
+    tex = np.sqrt(cv2.GaussianBlur(hp * hp, (0, 0), 2.0)) / lvl
+    t_plate = float(np.percentile(tex[::2, ::2][plate[::2, ::2]], 30))
+    excess = np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None))
+    rel = np.abs(r) / lvl
+    H, W = g.shape
+    g = np.ascontiguousarray(g, np.float32)
+    half = int(round(0.2 * Rs))
+    edge = max(2, int(round(0.03 * Rs)))
+    chunk = max(4, int(round(0.06 * Rs)))       # running median along the band over 5 chunks
+    yy, xx = np.mgrid[:H, :W].astype(np.float32)
+    bands, out = [], g
+    sft = np.arange(-half, half + 1.0)
+    frac = (sft[:, None] + half) / (2.0 * half)
+
+    def strip(a, r0):
+        """Samples of g across (rows: s) and along (cols: t) the line at angle a, offset r0;
+        the running-median profile above the sides' baseline."""
+        nx, ny = np.cos(a), np.sin(a)
+        L = np.sqrt(max(Rs * Rs - r0 * r0, 0.0))
+        t = np.arange(-L, L + 1.0)
+        mx = (center[0] + r0 * nx - t[None, :] * ny + sft[:, None] * nx).astype(np.float32)
+        my = (center[1] + r0 * ny + t[None, :] * nx + sft[:, None] * ny).astype(np.float32)
+        V = cv2.remap(plate.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderValue=0) > 0
+        cols = V[half - edge: half + edge + 1].all(axis=0)        # the band's core on the plate
+        if cols.sum() < 0.5 * len(t):
+            return None
+        S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
+        V = V[:, cols]
+        # off the plate (a streak near the rim): the nearest sample on the plate along s
+        if not V.all():
+            idx = np.where(V, np.arange(len(sft))[:, None], -1)
+            first = np.maximum.accumulate(idx, axis=0)
+            idx2 = np.where(V, np.arange(len(sft))[:, None], len(sft))
+            last = np.minimum.accumulate(idx2[::-1], axis=0)[::-1]
+            near = np.where(first >= 0, first, last)
+            S = np.take_along_axis(S, np.clip(near, 0, len(sft) - 1), axis=0)
+        P = _running_median_cols(S, chunk, 5)
+        lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
+        C = P - (lo_side[None, :] * (1 - frac) + hi_side[None, :] * frac)
+        return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny)
+
+    for a, d in zip(pa, pd):
+        r0 = (d - (cx * np.cos(a) + cy * np.sin(a))) * k             # work px from the centre
+        st = strip(a, r0)
+        if st is None:
+            continue
+        # The Hough bin is 1 deg and 2 px: refine the line on the band's centroid along it
+        # (a streak's profile is a few px wide over a chord of hundreds).
+        C = st["C"]
+        tc = st["t"][st["cols"]]
+        core = np.abs(sft) <= 3 * edge
+        w_ = np.clip(C[core], 0, None)
+        w_ = np.clip(w_ - 0.5 * w_.max(axis=0, keepdims=True), 0, None)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cen = (w_ * sft[core][:, None]).sum(axis=0) / w_.sum(axis=0)
+        okc = np.isfinite(cen) & (w_.sum(axis=0) > 0)
+        if okc.sum() > 20:
+            slope, icpt = np.polyfit(tc[okc], cen[okc], 1)
+            a, r0 = a + np.arctan(slope), r0 + icpt
+            st = strip(a, r0) or st
+        C, cols, t = st["C"], st["cols"], st["t"]
+        mx, my, nx, ny = st["mx"], st["my"], st["nx"], st["ny"]
+        prof = np.median(C, axis=1)
+        j = int(np.argmax(prof[half - edge: half + edge + 1])) + half - edge
+        top = float(prof[j])
+        if top < 3.0 * mad:
+            continue
+        lo_, hi_ = j, j
+        while lo_ > 0 and prof[lo_ - 1] > 0.5 * top:
+            lo_ -= 1
+        while hi_ < len(prof) - 1 and prof[hi_ + 1] > 0.5 * top:
+            hi_ += 1
+        if lo_ == 0 or hi_ == len(prof) - 1:
+            continue                                   # broader than the strip: glare, light
+        cov = float((C[j] > 0.3 * top).mean())          # a streak runs along its whole chord
+        Xs = cv2.remap(excess, mx, my, cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
+        Rs_ = cv2.remap(rel, mx, my, cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
+        ratio = float(np.median(Xs) / max(np.median(Rs_), 1e-9))
+        sd = (xx - center[0]) * nx + (yy - center[1]) * ny - r0
+        bands.append(dict(angle_deg=float(np.rad2deg(a)), offset_over_a=float((r0 + j - half) / Rs),
+                          width_over_a=float((hi_ - lo_ + 1) / Rs), contrast=top, cover=cov,
+                          ratio=ratio, _C=C, _cols=cols, _t=t, _L=st["L"], _sd=sd, _core=(lo_, hi_),
+                          _n=(nx, ny)))
+    if not bands:
+        return g
+    # reference: the texture ratio of the bright candidates off every band (sand, if bright)
+    off = cand.copy()
+    for b in bands:
+        lo_, hi_ = b["_core"]
+        off &= ~((b["_sd"] > lo_ - half - edge) & (b["_sd"] < hi_ - half + edge))
+    ref_pix = off if sand_brighter else plate & (r < 2 * med - thr)
+    rest = float(np.percentile(excess[ref_pix] / np.maximum(rel[ref_pix], 1e-9), 70)) \
+        if ref_pix.sum() > 50 else 0.0
+    found = []
+    out = g.copy()
+    for b in bands:
+        # Smooth: far less texture for its contrast than the sand has (or, when the sand shows
+        # no texture to compare with, hardly any texture at all).
+        smooth = b["ratio"] < (0.4 * rest if rest > 0.05 else 0.02)
+        b["reference_ratio"] = rest
+        b["removed"] = bool(smooth and b["cover"] > 0.6)
+        found.append({kk: float(v) for kk, v in b.items() if not kk.startswith("_")})
+        if not b["removed"]:
+            continue
+        C, cols, t, sd = b["_C"], b["_cols"], b["_t"], b["_sd"]
+        nx, ny = b["_n"]
+        # back to the image: every pixel of the strip takes its (s, t) sample of C
+        tt = np.full(len(t), np.nan)
+        tt[cols] = np.arange(cols.sum())
+        tt = np.interp(np.arange(len(t)), np.nonzero(cols)[0], tt[cols])   # fill plate gaps
+        tpos = -(xx - center[0]) * ny + (yy - center[1]) * nx + b["_L"]
+        mapx = np.interp(tpos.ravel(), np.arange(len(t)), tt).reshape(H, W).astype(np.float32)
+        mapy = (sd + half).astype(np.float32)
+        # Crossing streaks add up, and so do their corrections (each band's running median
+        # ignores the short stretch where another crosses it).
+        inside = np.abs(sd) < half
+        corr = cv2.remap(C.astype(np.float32), mapx, mapy, cv2.INTER_LINEAR, borderValue=0)
+        out = np.where(inside, out - corr, out)
+    details["streaks"] = found
+    return out
+
+
+def _suppress_smooth_highlights(dens, excess, plate, sigma_d, details):
     """Damp density that lacks grain texture: glare and specular streaks are bright but smooth.
 
-    Texture = local RMS of the fine-scale residual (grain scale) above the plate's own noise;
-    sand shows texture in proportion to its brightness excess, a highlight barely any. The
+    Sand shows texture in proportion to its brightness excess, a highlight barely any. The
     reference is the texture ratio of the better-textured part of this plate's candidate sand
     (a streak can outshine all the sand, so the brightest pixels are no reference), so sand
     that is smooth everywhere (a soft renderer, defocus) is left alone.
     """
     import cv2
 
-    hp = g - cv2.GaussianBlur(g, (0, 0), 1.2)
-    tex = np.sqrt(cv2.GaussianBlur(hp * hp, (0, 0), 2.0 * sigma_d)) / scale
-    t_plate = float(np.percentile(tex[::2, ::2][plate[::2, ::2]], 30))
-    excess = np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None))
     hi = float(np.percentile(dens[plate], 99.5))
     cand = plate & (dens > 0.2 * hi)
     if hi <= 0 or cand.sum() < 50:
@@ -220,6 +430,46 @@ def _suppress_smooth_highlights(g, dens, scale, plate, sigma_d, details):
     f = cv2.dilate(f, np.ones((k, k), np.uint8))   # a square kernel is separable: fast
     f = cv2.GaussianBlur(f, (0, 0), sigma_d)
     return dens * f
+
+
+def _polarity_features(dens, plate, center, Rs) -> dict:
+    """Polar statistics of the sand that tell nodal lines from antinodal mounds.
+
+    On a coarse polar grid (5 deg x 0.02 a, 0.12..0.94 a): ``angular_fraction``, the share of
+    the variance explained by angle alone (m >= 1 patterns); ``ray_continuity``, along each ray
+    the 15th over the 90th percentile of the density (angles smoothed over 15 deg), weighted by
+    the ray's mean squared (a sand line is continuous along a diameter, mounds alternate with
+    empty nodal circles); ``centre_ratio``, the density within 0.06 a of the centre over the
+    grid's mean.
+    """
+    import cv2
+    from scipy.ndimage import uniform_filter1d
+
+    flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+    c = (float(center[0]), float(center[1]))
+    P = cv2.warpPolar(np.ascontiguousarray(dens, np.float32), (100, 360), c, Rs, flags)
+    V = cv2.warpPolar(plate.astype(np.float32), (100, 360), c, Rs, flags) > 0.5
+    P = P.reshape(72, 5, 50, 2).mean(axis=(1, 3))
+    V = V.reshape(72, 5, 50, 2).all(axis=(1, 3))
+    r = (np.arange(50) + 0.5) / 50
+    cols = (r > 0.12) & (r < 0.94) & V.all(axis=0)
+    out = {"angular_fraction": 0.0, "ray_continuity": 1.0, "centre_ratio": 0.0}
+    if cols.sum() < 10:
+        return out
+    Q = P[:, cols]
+    tot = float(((Q - Q.mean()) ** 2).sum())
+    if tot <= 0:
+        return out
+    out["angular_fraction"] = float(((Q.mean(axis=1) - Q.mean()) ** 2).sum() * Q.shape[1] / tot)
+    Qs = uniform_filter1d(Q, 3, axis=0, mode="wrap")
+    lo = np.percentile(Qs, 15, axis=1)
+    hi = np.percentile(Qs, 90, axis=1)
+    w = Qs.mean(axis=1) ** 2
+    out["ray_continuity"] = float((w * lo / np.maximum(hi, 1e-9)).sum() / max(w.sum(), 1e-12))
+    centre = V[:, :3]
+    if centre.any():
+        out["centre_ratio"] = float(P[:, :3][centre].mean() / max(Q.mean(), 1e-9))
+    return out
 
 
 def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
@@ -302,45 +552,62 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         vote = grain_skew if abs(grain_skew) > 0.08 else grain_skew + tail_skew
         sand_brighter = bool(vote >= 0)
     details.update(tail_skew=tail_skew, grain_skew=grain_skew, sand_brighter=sand_brighter)
-    # A few blocks can be all sand (dense bands, mounds): take the min (max) over neighbours.
+    # Specular streaks out first: the background cannot follow a band this narrow.
     from scipy import ndimage
-    grid = lo if sand_brighter else hi
-    filled = np.where(np.isfinite(grid), grid, np.nan)
-    if sand_brighter:
-        filled = ndimage.minimum_filter(np.where(np.isfinite(filled), filled, np.inf), size=3)
-    else:
-        filled = ndimage.maximum_filter(np.where(np.isfinite(filled), filled, -np.inf), size=3)
-    filled[~np.isfinite(filled)] = np.nan
-    bg = _fill_smooth_upsample(filled, b, g.shape, smooth_blocks=1.5)
+    medf = np.where(np.isfinite(med), med, np.nanmedian(med))
+    ref = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape)
+    g2 = _destreak(g, plate, (cxs, cys), Rs, ref, sand_brighter, details)
+    if g2 is not g:
+        g = g2.astype(np.float32)
+        lo, med, hi = _block_percentiles(g, plate, b, (0.15, 0.5, 0.85))
+        fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
+    for variant in ("median", "minmax"):
+        # A few blocks can be all sand (dense bands, mounds). First such blocks (outliers toward
+        # the sand's side from their neighbours' median) take that median, which leaves smooth glare
+        # alone; when that finds no sand (strong curved glare makes too many outliers), the plain
+        # min (max) over neighbours.
+        grid = lo if sand_brighter else hi
+        if variant == "median":
+            filled = _replace_sand_blocks(grid, 1.0 if sand_brighter else -1.0)
+        elif sand_brighter:
+            filled = ndimage.minimum_filter(np.where(np.isfinite(grid), grid, np.inf), size=3)
+        else:
+            filled = ndimage.maximum_filter(np.where(np.isfinite(grid), grid, -np.inf), size=3)
+        filled[~np.isfinite(filled)] = np.nan
+        bg = _fill_smooth_upsample(filled, b, g.shape, smooth_blocks=1.5)
 
-    # --- residual relative to the light level
-    sign = 1.0 if sand_brighter else -1.0
-    level = float(np.median(bg[plate]))
-    scale = np.maximum(bg, 0.0) + 0.5 * abs(level) + 1e-6
-    resid = sign * (fine - bg) / scale
-    # Noise floor from the side of the histogram that has no sand.
-    rp = resid[plate]
-    q10, q30 = np.percentile(rp, [10, 30])
-    noise = max(float(q30 - q10) / 0.77, 1e-6)  # (z30 - z10) of a normal = 0.77 sigma
-    details["noise_rel"] = noise
+        # --- residual relative to the light level
+        sign = 1.0 if sand_brighter else -1.0
+        level = float(np.median(bg[plate]))
+        scale = np.maximum(bg, 0.0) + 0.5 * abs(level) + 1e-6
+        resid = sign * (fine - bg) / scale
+        # Noise floor from the side of the histogram that has no sand.
+        rp = resid[plate]
+        q10, q30 = np.percentile(rp, [10, 30])
+        noise = max(float(q30 - q10) / 0.77, 1e-6)  # (z30 - z10) of a normal = 0.77 sigma
+        details["noise_rel"] = noise
 
-    # --- density: blurred positive residual, normalised by its high percentile
-    grains = np.clip(resid - q30, 0, None)
-    frac_grain = float(np.mean(rp - q30 > 4 * noise))
-    sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
-    dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
-    dens = _suppress_smooth_highlights(g, dens, scale, plate, sigma_d, details)
-    dp = dens[plate]
-    top = float(np.percentile(dp, 99.5))
-    floor = float(np.percentile(dp, 20))
-    details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
-    # Sand lies on one side of the background; noise, texture and JPEG on both. The mirror
-    # image of the density (the other side) is what no sand looks like.
-    med = float(np.median(rp))
-    mirror = cv2.GaussianBlur(np.clip(med - resid, 0, None), (0, 0), sigma_d)
-    side = cv2.GaussianBlur(np.clip(resid - med, 0, None), (0, 0), sigma_d)
-    contrast = float(np.percentile(side[plate], 99.5) / max(np.percentile(mirror[plate], 99.5), 1e-9))
-    details["contrast"] = contrast
+        # --- density: blurred positive residual, normalised by its high percentile
+        grains = np.clip(resid - q30, 0, None)
+        frac_grain = float(np.mean(rp - q30 > 4 * noise))
+        sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
+        dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
+        excess = _texture_excess(g, scale, plate, sigma_d)
+        dens = _suppress_smooth_highlights(dens, excess, plate, sigma_d, details)
+        dp = dens[plate]
+        top = float(np.percentile(dp, 99.5))
+        floor = float(np.percentile(dp, 20))
+        details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
+        # Sand lies on one side of the background; noise, texture and JPEG on both. The mirror
+        # image of the density (the other side) is what no sand looks like.
+        med = float(np.median(rp))
+        mirror = cv2.GaussianBlur(np.clip(med - resid, 0, None), (0, 0), sigma_d)
+        side = cv2.GaussianBlur(np.clip(resid - med, 0, None), (0, 0), sigma_d)
+        contrast = float(np.percentile(side[plate], 99.5) / max(np.percentile(mirror[plate], 99.5), 1e-9))
+        details["contrast"] = contrast
+        details["background"] = variant
+        if top > 0 and contrast >= 1.3:
+            break
     if top <= 0 or contrast < 1.3:
         return _empty(H, W, plate_full, "no sand found on the plate (no contrast above the noise)",
                       details, wants_color=img.ndim == 2)
@@ -362,7 +629,21 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     width_over_a = 2.0 * half_w / Rs
     details.update(compactness=compact, width_over_a=width_over_a, n_components=n_comp)
     if particles is None:
-        particles = "antinodes" if (compact > 0.35 and coverage > 0.05) or width_over_a > 0.14 \
+        feats = _polarity_features(dens, plate, (cxs, cys), Rs)
+        details.update(feats)
+        # Physics first (the nodal set is diameters through the centre plus circles):
+        # - an angular pattern (m >= 1): heavy sand runs along the diameters from the centre
+        #   (where high-m lines merge into a blob) to the rim; powder sits in mounds between
+        #   them, so along its rays it comes and goes, and the dead centre (a node of every
+        #   m >= 1 mode) stays clean;
+        # - a radial pattern (m = 0): the centre is an antinode, powder heaps a mound there,
+        #   sand leaves it bare (unless a bolt holds the plate there: the shape test below).
+        if feats["angular_fraction"] > 0.05:
+            physics_says = feats["ray_continuity"] < 0.10 and feats["centre_ratio"] < 1.5
+        else:
+            physics_says = feats["centre_ratio"] > 1.0
+        # ... and the shape agrees: mounds are compact or wide, nodal lines thin.
+        particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.05) \
             else "nodes"
 
     # --- back to the top view's size
