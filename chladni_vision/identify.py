@@ -52,6 +52,23 @@ DEFAULT_MODEL_PRIOR = {"clamped-membrane": 1.0, "free-membrane": 1.0, "clamped-p
 #: Centre-held variants averaged over: point support (None) and clamped hubs of radius b/a.
 DEFAULT_HUB_RATIOS = (None, 0.02, 0.05, 0.1)
 
+#: The clamp-ring detector's hit and false-alarm rates (measured on renders, ring.py).
+RING_HIT, RING_FALSE = 0.92, 0.04
+
+#: How strongly the pattern check (verify.pattern_scores, a correlation) re-ranks: log P +=
+#: PATTERN_WEIGHT * score. On 240 renders weights 10-40 did not raise the exact rate (the wrong
+#: answers come from evidence maps in which the true mode scores no better), so by default the
+#: check only enters the confidence (PATTERN_LO / PATTERN_HI / PATTERN_FLOOR).
+#: Confidence factor of the pattern check: clip((score - LO) / (HI - LO), FLOOR, 1); measured
+#: scores: right answers median 0.63 (5 % below 0.2), wrong ones median 0.23, superpositions 0.40.
+PATTERN_LO, PATTERN_HI, PATTERN_FLOOR = 0.2, 0.6, 0.4
+#: Below this the pattern matches no single mode at all: not_a_single_mode.
+PATTERN_MIN = 0.05
+#: The reported m scoring this much below the best m (the radii overrode the diameters):
+#: confidence x M_OVERRULED_FACTOR.
+M_OVERRULED_MARGIN, M_OVERRULED_FACTOR = 0.3, 0.4
+PATTERN_WEIGHT = 0.0
+
 #: Largest log-evidence lead of "no nodal diameter" (m = 0) over the best m >= 1.
 M0_MAX_GAIN = 2.0
 
@@ -71,7 +88,8 @@ class Measurement:
     strength: one entry per interior nodal circle (any order; sorted here);
     rim_is_nodal: True / False / None (unknown) or a probability in [0, 1];
     centre_blob: sand in the dead centre (True / False / None);
-    clamp_ring: a clamp ring seen on the rim (True / False / None);
+    clamp_ring: a clamp ring (or hoop) round the rim: True / False / None (unknown) or the
+    probability that one is there (``ring.clamp_ring_evidence``);
     angular_purity: fraction of the angular profile's power in the m-th harmonic family
     (None = not measured); particles: "nodes" / "antinodes".
     """
@@ -85,7 +103,7 @@ class Measurement:
     strength: np.ndarray | None = None
     rim_is_nodal: bool | float | None = None
     centre_blob: bool | None = None
-    clamp_ring: bool | None = None
+    clamp_ring: bool | float | None = None
     angular_purity: float | None = None
     particles: str | None = "nodes"
 
@@ -220,6 +238,8 @@ class Identification:
     label_posterior: float = 0.0
     alternatives: list = field(default_factory=list)
     best_guess: dict | None = None
+    pattern_score: float | None = None
+    pattern_phi_deg: float | None = None
 
     def __bool__(self) -> bool:
         return self.status == STATUS_OK
@@ -232,6 +252,7 @@ class Identification:
                 "matched": [list(p) for p in self.matched], "missed": list(self.missed),
                 "extra": list(self.extra), "max_z": self.max_z, "fit_factor": self.fit_factor,
                 "label_posterior": self.label_posterior, "best_guess": self.best_guess,
+                "pattern_score": self.pattern_score, "pattern_phi_deg": self.pattern_phi_deg,
                 "reason": self.reason}
 
 
@@ -246,6 +267,7 @@ class _Table:
     radii: np.ndarray     # (H, Kmax) NaN-padded predicted radii
     log_variant: np.ndarray  # (H,) log of 1 / (number of variants of this (model, m, n))
     group: np.ndarray     # (H,) index of the (model, m, n) label
+    hub: tuple = ()       # (H,) hub ratio of the centre-held variants (None elsewhere)
 
 
 #: Precomputed nodal radii (identify's default ladder) so that a fresh process does not spend
@@ -316,7 +338,7 @@ def _table(models: tuple, max_m: int, max_n: int, nu: float, hub_ratios: tuple) 
     return _Table(tuple(r[0] for r in rows), np.array([r[1] for r in rows]),
                   np.array([r[2] for r in rows]), np.array([len(r[3]) for r in rows]), radii,
                   np.array([-math.log(labels[(r[0], r[1], r[2])]) for r in rows]),
-                  np.array([key_index[(r[0], r[1], r[2])] for r in rows]))
+                  np.array([key_index[(r[0], r[1], r[2])] for r in rows]), tuple(r[4] for r in rows))
 
 
 def _p_detect(r_pred: np.ndarray) -> np.ndarray:
@@ -380,11 +402,15 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
         p_nodal = 0.15 + 0.7 * q       # P(cue | nodal rim)
         out += np.where(nodal_rim, math.log(p_nodal), math.log(1.0 - p_nodal))
     if meas.clamp_ring is not None:
-        # A clamped edge needs a visible ring or hoop; a simply supported or free edge has none
-        # on top. A free-edged membrane is held in some frame we cannot predict: neutral.
-        p_ring = np.where(np.isin(model, ("clamped-membrane", "clamped-plate")), 0.8,
-                          np.where(model == "free-membrane", 0.5, 0.2))
-        out += np.log(p_ring if meas.clamp_ring else 1.0 - p_ring)
+        # P(ring | model): a membrane is tensioned by a ring or hoop over its edge (a free-edged
+        # one still hangs in some frame); a clamped plate is held between rings or in a thick
+        # frame; simply supported, free and centre-held plates have nothing on top. The
+        # detector's own error rates (ring.py: ~92 % of rings seen, ~2 % false) are folded in.
+        p_model = np.select([model == "clamped-membrane", model == "free-membrane", model == "clamped-plate"],
+                            [0.95, 0.7, 0.35], 0.05)
+        p_cue = p_model * RING_HIT + (1.0 - p_model) * RING_FALSE
+        q = float(meas.clamp_ring)
+        out += np.log(q * p_cue + (1.0 - q) * (1.0 - p_cue))
     if meas.centre_blob is not None and meas.particles in (None, "nodes"):
         held = model == "centre-held-plate"
         # m = 0: the centre is an antinode unless the plate is held there.
@@ -395,11 +421,38 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
     return out
 
 
+def _apply_verifier(verifier, tab: _Table, log_post: np.ndarray, n_verify: int, weight: float):
+    """Add the image's word on the leading hypotheses: ``verifier([(model, m, n, hub), ...])``
+    returns [(score, phi_deg)] (verify.pattern_scores: correlation of the predicted nodal
+    pattern with the sand, in [-1, 1]); log P += weight * score for the best variant of each of
+    the ``n_verify`` leading labels, and the labels not checked get the lowest checked score."""
+    n_groups = int(tab.group.max()) + 1
+    best_row = np.full(n_groups, -1)
+    best_lp = np.full(n_groups, -np.inf)
+    np.maximum.at(best_lp, tab.group, log_post)
+    for i in np.argsort(-log_post):
+        g = tab.group[i]
+        if best_row[g] < 0:
+            best_row[g] = i
+    top = np.argsort(-best_lp)[:max(1, int(n_verify))]
+    hyps = [(tab.model[best_row[g]], int(tab.m[best_row[g]]), int(tab.n[best_row[g]]), tab.hub[best_row[g]])
+            for g in top]
+    res = verifier(hyps)
+    sc = np.array([float(x[0]) for x in res])
+    per_group = np.full(n_groups, sc.min())
+    per_group[top] = sc
+    info = {"scores": {f"{h[0]} ({h[1]},{h[2]})": round(float(v), 4) for h, v in zip(hyps, sc)},
+            "phi_deg": {f"{h[0]} ({h[1]},{h[2]})": x[1] for h, x in zip(hyps, res)},
+            "group_score": per_group, "checked": set(int(g) for g in top)}
+    return log_post + weight * per_group[tab.group], info
+
+
 def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int = 6,
              nu: float = 0.3, hub_ratios=DEFAULT_HUB_RATIOS, model_prior=None,
              radius_floor_over_a: float = 0.007, m_sharpness: float = 15.0, m_floor: float = 0.002,
              n_alternatives: int = 3, max_ellipticity: float = 0.15,
-             min_angular_purity: float = 0.2, max_z: float = 5.0) -> Identification:
+             min_angular_purity: float = 0.2, max_z: float = 5.0, verifier=None,
+             n_verify: int = 3, pattern_weight: float = PATTERN_WEIGHT) -> Identification:
     """Posterior over (model, m, n) from a :class:`Measurement` (or anything with the
     attributes of ``geometry.NodalGeometry``).
 
@@ -459,6 +512,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     log_post = (radii_ll + m_ll[tab.m] + tab.log_variant
                 + np.log([max(prior.get(mo, 1.0), 1e-12) for mo in tab.model])
                 + _edge_log_lik(meas, nodal_rim, np.array(tab.model), tab.m))
+    pattern = None
+    if verifier is not None:
+        log_post, pattern = _apply_verifier(verifier, tab, log_post, n_verify, pattern_weight)
     log_post -= log_post.max()
     p = np.exp(log_post)
     p /= p.sum()
@@ -482,6 +538,10 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     p_counts = float(p[(tab.m == best_m) & (tab.k == tab.k[best_i])].sum())
     p_edge = float(p[nodal_rim == nodal_rim[best_i]].sum())
 
+    pattern_score = pattern_phi = None
+    if pattern is not None:
+        pattern_score = float(pattern["group_score"][tab.group[best_i]])
+        pattern_phi = pattern["phi_deg"].get(f"{best_model} ({best_m},{best_n})")
     k_real = int(tab.k[best_i])
     matched, missed, extra_idx = _trace(ptr, best_i, J, kmax, k_real)
     pr = pred[best_i, :k_real]
@@ -509,13 +569,22 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         # Circles seen over a small part of their circumference are weaker evidence of the mode.
         cov = float(np.mean([meas.coverage[j] for j, _ in matched]))
         fit *= 0.6 + 0.4 * min(1.0, max(0.0, (cov - 0.3) / 0.5))
+    # Cues that disagree: the image does not look like the mode (pattern check), or the
+    # diameters said another m and the radii overrode them.
+    if pattern_score is not None:
+        fit *= min(1.0, max(PATTERN_FLOOR, (pattern_score - PATTERN_LO) / (PATTERN_HI - PATTERN_LO)))
+    if meas.m_scores:
+        others = [v for k, v in meas.m_scores.items() if k != best_m]
+        if others and meas.m_scores.get(best_m, 0.0) < max(others) - M_OVERRULED_MARGIN:
+            fit *= M_OVERRULED_FACTOR
     out = Identification(
         status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
         nodal_circles=meas.n_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,
         counts_confidence=p_counts, edge_confidence=p_edge,
         residual_over_a=float(np.sqrt(np.mean(np.square(res)))) if res else None,
         predicted_radii_over_a=tuple(float(x) for x in pr), matched=matched, missed=missed,
-        extra=extra_idx, max_z=float(max(zs)) if zs else None, alternatives=alts)
+        extra=extra_idx, max_z=float(max(zs)) if zs else None, alternatives=alts,
+        pattern_score=pattern_score, pattern_phi_deg=pattern_phi)
 
     # Honest status: is this one clean mode at all?
     why = []
@@ -526,6 +595,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if len(strong_extra) >= 2:
         why.append(f"{len(strong_extra)} circles (r/a = "
                    f"{', '.join(f'{r[j]:.3f}' for j in strong_extra)}) fit no single mode")
+    if pattern_score is not None and pattern_score < PATTERN_MIN:
+        why.append(f"the sand does not follow the best mode's nodal pattern (correlation {pattern_score:.2f})")
     ell = meas.ellipticity[strong]
     if ell.size and ell.max() > max_ellipticity:
         why.append(f"a nodal circle is elliptical ({ell.max():.2f})")

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 from . import result as R
 from .result import Result
 
-#: Rim radius in the top view, px. A ~1200 px top view resolves r/a to ~1e-3 per pixel, far
+#: Rim radius in the top view, px. An 801 px top view resolves r/a to ~1.3e-3 per pixel, far
 #: below the circles' widths, and keeps the warp and the polar analysis cheap.
-TOP_RADIUS_PX = 600
+TOP_RADIUS_PX = 400
 
 
 @dataclass
@@ -35,9 +35,11 @@ class Stages:
     rig: object = None              # formats.Rig or None
     camera: object = None           # formats.Camera scaled to the photo, or None
     rect: object = None             # rectify.Rectification
+    ring: object = None             # ring.RingEvidence (clamp ring round the rim)
     top: object = None              # rectify.TopView
     sand: object = None             # segment.SandMask
     geometry: object = None         # geometry.NodalGeometry
+    pattern: object = None          # verify.PolarEvidence (the pattern check's polar evidence)
     measurement: object = None      # identify.Measurement
     identification: object = None   # identify.Identification
     result: Result | None = None
@@ -153,6 +155,12 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
                       f"the rig's plate is a {st.rig.plate.shape}; only circular plates are analysed")
 
     t0 = time.perf_counter()
+    st.ring = ring_cue(grey, rect)
+    lap("ring", t0)
+    res.details["ring"] = {"present": st.ring.present, "probability": _round(st.ring.probability, 3),
+                           "score": _round(st.ring.score, 3), "outer_over_a": _round(st.ring.outer_over_a, 4)}
+
+    t0 = time.perf_counter()
     st.top = top_view(grey, rect, radius_px=top_radius_px)
     lap("top_view", t0)
 
@@ -190,9 +198,20 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     from .identify import Measurement, identify
     from .physics import CIRCULAR_MODELS
 
+    import functools
+
+    from .geometry import nodal_evidence
+    from .verify import pattern_scores, polar_evidence
+
     t0 = time.perf_counter()
+    width = (getattr(geom, "details", {}) or {}).get("line_width_over_a", 0.03)
+    st.pattern = polar_evidence(nodal_evidence(st.sand), st.sand.plate_mask, st.top.center_px,
+                                st.top.radius_px, width)
     st.measurement = Measurement.from_geometry(geom)
+    if st.ring is not None and st.ring.probability is not None:
+        st.measurement.clamp_ring = st.ring.probability
     st.identification = ident = identify(st.measurement, models=models or CIRCULAR_MODELS,
+                                         verifier=functools.partial(pattern_scores, st.pattern),
                                          **(identify_kw or {}))
     lap("identify", t0)
     res.details["identify"] = ident.details()
@@ -217,6 +236,21 @@ def analyse(photo, rig=None, camera=None, **kw) -> Result:
 
 
 # ------------------------------------------------------------------------------ helpers
+
+def ring_cue(grey, rect):
+    """ring.RingEvidence for the plate of ``rect``: the cheap polar check of the photo round the
+    rim; a rim-only rectification whose rim is a clamp ring's inner edge (rectify.rim reports
+    ``ring_outer_px``) counts as a ring seen."""
+    from .ring import RingEvidence, clamp_ring_evidence
+
+    ev = clamp_ring_evidence(grey, rect)
+    d = rect.details or {}
+    if rect.method == "rim" and d.get("ring_outer_px") is not None:
+        p = max(ev.probability or 0.0, 0.9)
+        ev = RingEvidence(True, probability=p, score=ev.score, outer_over_a=ev.outer_over_a,
+                          details={**ev.details, "rim_detector": True})
+    return ev
+
 
 def _fill_geometry(res: Result, geom) -> None:
     circles = list(getattr(geom, "circles", []) or [])

@@ -33,7 +33,9 @@ def _measure(model, m, n, rng, *, sigma=SIGMA, hub_ratio=None, drop=(), ring=Tru
         coverage=np.full(len(r), 0.95),
         rim_is_nodal=(model in NODAL_RIM_MODELS) if rim else None,
         centre_blob=(model == "centre-held-plate" and m == 0) or m >= 3 if blob else None,
-        clamp_ring=model.endswith("membrane") or model == "clamped-plate" if ring else None)
+        # A ring round every membrane, none on simply supported / free / bolted plates; a
+        # clamped plate may sit in a ring or in a frame: unknown.
+        clamp_ring=(None if model == "clamped-plate" else model.endswith("membrane")) if ring else None)
 
 
 CASES = [(model, m, n) for model, modes in {
@@ -59,8 +61,10 @@ def test_right_mode_with_high_confidence(model, m, n):
     else:
         assert idf.model == model
     # Every cue present: the clamped membrane / simply supported pair is split by the clamp ring
-    # only (4 : 1), the others by their radii.
-    floor = 0.65 if model in ("clamped-membrane", "simply-supported-plate") else 0.85
+    # only (~8 : 1), the others by their radii.
+    # The clamped plate has no ring cue here (unknown), so its nodal rim is shared with two
+    # other models and only the radii speak.
+    floor = {"clamped-membrane": 0.65, "simply-supported-plate": 0.65, "clamped-plate": 0.75}.get(model, 0.85)
     assert idf.confidence >= floor
     assert idf.residual_over_a is not None and idf.residual_over_a < 4 * SIGMA
     assert idf.max_z < 4.5
@@ -259,3 +263,28 @@ def test_stored_mode_table_matches_physics():
         hub = None
         expected = len(physics.ladder(model, max_m=d["max_m"], max_n=d["max_n"]))
         assert counts[(model, hub)] == expected, model
+
+
+@pytest.mark.parametrize("ring,model", [(True, "clamped-membrane"), (False, "simply-supported-plate")])
+def test_clamp_ring_splits_the_membrane_plate_twins(ring, model):
+    """The same radii (clamped membrane (2, 3) ~ simply supported plate (2, 2)): a ring round the
+    rim names the membrane, none the plate."""
+    rng = np.random.default_rng(21)
+    _, meas = _measure("clamped-membrane", 2, 3, rng, ring=False)
+    meas.clamp_ring = 0.95 if ring else 0.05
+    idf = identify(meas)
+    assert idf.model == model and idf.m == 2 and idf.n == (3 if ring else 2)
+    assert idf.model_confidence > 0.8
+
+
+def test_pattern_check_lowers_confidence_and_flags_no_match():
+    """A verifier that says the sand does not look like the mode lowers the confidence; one
+    that finds no match at all makes it not_a_single_mode."""
+    rng = np.random.default_rng(4)
+    _, meas = _measure("free-plate", 3, 2, rng)
+    good = identify(meas, verifier=lambda hyps: [(0.7, 10.0)] * len(hyps))
+    poor = identify(meas, verifier=lambda hyps: [(0.25, 10.0)] * len(hyps))
+    none = identify(meas, verifier=lambda hyps: [(0.0, None)] * len(hyps))
+    assert good and good.pattern_score == pytest.approx(0.7) and good.confidence > 0.85
+    assert poor and poor.confidence < 0.5 * good.confidence
+    assert not none and none.status == "not_a_single_mode" and "nodal pattern" in none.reason

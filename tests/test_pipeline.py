@@ -87,7 +87,10 @@ def test_mode_geometry_and_label(model, m, n, opts):
     if model in ("free-plate", "centre-held-plate"):
         assert res.model in ("free-plate", "centre-held-plate")  # named as a free-edge plate
     if model in TWINS:
-        assert res.confidence < 0.8  # the twins are not told apart: not confidently
+        # The twins share their radii; the clamp ring round a membrane (none on a simply
+        # supported plate) tells them apart.
+        assert res.details["ring"]["present"] is model.endswith("membrane")
+        assert (res.model, res.m, res.n) == (model, m, n)
     assert res.rectification["method"] == "markers" and res.rectification["markers_used"] >= 2
     assert res.particles == "nodes"
 

@@ -1,0 +1,84 @@
+"""ring.clamp_ring_evidence on drawn plates; verify.pattern_scores on drawn mode patterns."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from chladni_vision.rectify import Rectification
+from chladni_vision.ring import clamp_ring_evidence
+from chladni_vision.verify import PolarEvidence, pattern_scores, template
+
+C, A = (400.0, 300.0), 200.0   # plate centre and radius in a 800 x 600 photo, px
+
+
+def _rect():
+    """A frontal rim-only rectification: plate frame in plate radii."""
+    H = np.array([[1 / A, 0, -C[0] / A], [0, 1 / A, -C[1] / A], [0, 0, 1.0]])
+    return Rectification(ok=True, method="rim", H_plate_from_img=H, radius_mm=None, units="radius")
+
+
+def _photo(ring_width_over_a, shadow=False, seed=0):
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:600, 0:800]
+    r = np.hypot(xx - C[0], yy - C[1]) / A
+    img = np.full((600, 800), 180.0)                       # table
+    if shadow:  # a soft shadow halo of the plate on the table (a broad ramp, not a step)
+        img -= 70.0 * np.clip(1.0 - (r - 1.0) / 0.1, 0, 1) * (r > 1.0)
+    if ring_width_over_a:
+        band = (r >= 1.0) & (r < 1.0 + ring_width_over_a)
+        img[band] = 90.0 + 20.0 * np.cos((r[band] - 1.0) / ring_width_over_a * np.pi)
+    img[r < 1.0] = 60.0                                    # plate
+    img += rng.normal(0, 3.0, img.shape)
+    return cv2.GaussianBlur(np.clip(img, 0, 255).astype(np.uint8), (0, 0), 1.0)
+
+
+@pytest.mark.parametrize("width", [0.05, 0.1, 0.2])
+def test_ring_is_seen_with_its_outer_edge(width):
+    ev = clamp_ring_evidence(_photo(width), _rect())
+    assert ev.present is True and ev.probability > 0.8
+    assert ev.outer_over_a == pytest.approx(1.0 + width, abs=0.015)
+
+
+@pytest.mark.parametrize("shadow", [False, True])
+def test_plate_on_a_table_has_no_ring(shadow):
+    ev = clamp_ring_evidence(_photo(0.0, shadow=shadow), _rect())
+    assert ev.present is False and ev.probability < 0.3
+
+
+def test_ring_outside_the_photo_is_unknown():
+    H = np.array([[1 / A, 0, -10.0 / A], [0, 1 / A, -10.0 / A], [0, 0, 1.0]])  # centre at the corner
+    rect = Rectification(ok=True, method="rim", H_plate_from_img=H, units="radius")
+    assert clamp_ring_evidence(_photo(0.1), rect).present is None
+
+
+def _pattern(model, m, n, phi, *, width=0.03, noise=0.05, seed=0, mix=None):
+    n_t, n_r = 360, 160
+    r = np.arange(n_r) / n_r
+    th = np.deg2rad(np.arange(n_t) * 360.0 / n_t)
+    v = template(model, m, n, r, th, width_over_a=width, phi_deg=phi)
+    if mix is not None:
+        v = np.maximum(v, template(model, *mix, r, th, width_over_a=width, phi_deg=phi + 13.0))
+    v = v + np.random.default_rng(seed).normal(0, noise, v.shape)
+    return PolarEvidence(v.astype(np.float32), np.ones(v.shape, bool), r, np.arange(n_t) * 360.0 / n_t, width)
+
+
+@pytest.mark.parametrize("model,m,n,phi", [("clamped-plate", 2, 2, 20.0), ("free-plate", 4, 1, 7.0),
+                                           ("clamped-membrane", 0, 3, 0.0), ("centre-held-plate", 5, 2, 30.0)])
+def test_true_mode_scores_highest_and_its_orientation_is_found(model, m, n, phi):
+    pe = _pattern(model, m, n, phi)
+    hyps = [(model, m, n, None)] + [(model, mm, nn, None) for mm, nn in
+                                    [(m + 1, n), (max(0, m - 1), n + 1), (m, n + 1)]]
+    sc = pattern_scores(pe, hyps)
+    assert sc[0][0] > 0.9
+    assert all(sc[0][0] > s + 0.2 for s, _ in sc[1:])
+    if m:
+        d = (sc[0][1] - phi + 90.0 / m) % (180.0 / m) - 90.0 / m
+        assert abs(d) <= 1.0 + 1e-9  # the grid's 1-degree step
+
+
+def test_superposition_matches_no_single_mode_well():
+    clean = pattern_scores(_pattern("clamped-plate", 2, 2, 20.0), [("clamped-plate", 2, 2, None)])[0][0]
+    mixed = pattern_scores(_pattern("clamped-plate", 2, 2, 20.0, mix=(3, 1)), [("clamped-plate", 2, 2, None),
+                                                                            ("clamped-plate", 3, 1, None)])
+    assert max(s for s, _ in mixed) < clean - 0.2
