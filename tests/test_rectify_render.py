@@ -175,3 +175,56 @@ def test_charuco_board_rig(with_tags):
     else:
         assert rect.method == "board" and rect.residual_mm < 0.2
         assert c_err < 3.0 and abs(r_err) < 1.5     # extrapolated: see docs/rectification.md
+
+
+@pytest.mark.parametrize("model,tilt,n_grains,with_camera", [
+    ("clamped-plate", 0, 80000, True), ("clamped-plate", 20, 80000, True),
+    ("clamped-plate", 30, 12000, False), ("simply-supported-plate", 15, 80000, True)])
+def test_rim_with_sand_piled_on_a_clamped_edge(model, tilt, n_grains, with_camera):
+    """Clamped and simply supported edges are nodal: sand piles against the rim in a bright
+    band whose inner side is the stronger step. The rim is the plate's OUTER border, and the
+    band is neither taken for a clamp ring nor for the rim."""
+    r = _render(model, 2, 2, tilt, seed=11 + tilt, sand=synthetic.Sand(n_grains=n_grains))
+    rect = rectify_rim(r.decoded(), r.camera if with_camera else None, radius_mm=150.0)
+    assert rect, rect.reason
+    assert "ring_outer_px" not in rect.details
+    c_err, r_err = _errors(r, rect)
+    assert c_err < (1.0 if with_camera else 1.5) and abs(r_err) < 0.5        # mm, % (targets)
+    # The reported uncertainty covers the error (without a camera: the focal range).
+    assert rect.details["centre_uncertainty_mm"] >= (c_err if not with_camera else 0.0)
+
+
+def test_given_focal_length_and_uncertainty():
+    """Without a camera file, a known focal length (EXIF) removes most of the centre error at
+    30 deg; the assumed one reports an uncertainty that covers its error."""
+    r = _render("free-plate", 2, 1, 30, seed=2)
+    grey = r.decoded()
+    fit = find_rim(grey)
+    assumed = rectify_rim(grey, None, radius_mm=150.0, rim=fit)
+    given = rectify_rim(grey, None, radius_mm=150.0, rim=fit, focal_px=float(r.camera.K[0, 0]))
+    assert given.details["focal_source"] == "given"
+    ca, _ = _errors(r, assumed)
+    cg, rg = _errors(r, given)
+    assert cg < 0.4 and abs(rg) < 0.2 and cg < 0.5 * ca                       # mm, %
+    assert assumed.details["centre_uncertainty_mm"] > ca                    # 0.8-1.2 x f: ~6 mm
+    assert given.details["centre_uncertainty_mm"] < assumed.details["centre_uncertainty_mm"]
+    with pytest.raises(ValueError, match="focal_px"):
+        rectify_rim(grey, None, rim=fit, focal_px=-1.0)
+
+
+@pytest.mark.parametrize("tilt", [0, 20])
+def test_affine_rim_model(tilt):
+    """The affine map (ellipse -> circle, no focal length) is exact only for a frontal view; it
+    reports the perspective shift of the centre it ignores."""
+    r = _render("free-plate", 3, 1, tilt, seed=8)
+    grey = r.decoded()
+    rect = rectify_rim(grey, None, radius_mm=150.0, model="affine")
+    assert rect and rect.details["model"] == "affine"
+    c_err, r_err = _errors(r, rect)
+    shift = rect.details["affine_perspective_shift"]
+    if tilt == 0:
+        assert c_err < 0.3 and abs(r_err) < 0.2 and shift < 1.0             # mm, % (shift: tilt noise)
+    else:
+        # ~R (R / D) sin(tilt) away: the pinhole result is much better, the shift says so.
+        assert c_err > 3.0 and abs(shift - c_err) < 0.3 * c_err
+        assert rect.details["centre_uncertainty_mm"] > c_err

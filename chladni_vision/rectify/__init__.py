@@ -13,7 +13,8 @@ from .tags import TagDetections, detect_tags, rectify_markers
 from .topview import TopView, top_view
 
 __all__ = ["Rectification", "TagDetections", "TopView", "detect_tags", "rectify_markers", "rectify_rim",
-           "find_rim", "RimFit", "rectify", "top_view", "undistort_px", "distort_px", "as_grey8"]
+           "find_rim", "RimFit", "rectify", "top_view", "undistort_px", "distort_px", "as_grey8",
+           "focal_px_from_exif"]
 
 
 def __getattr__(name):
@@ -21,13 +22,19 @@ def __getattr__(name):
         from . import rim
 
         return getattr(rim, name)
+    if name == "focal_px_from_exif":
+        from .exif import focal_px_from_exif
+
+        return focal_px_from_exif
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def rectify(grey, rig=None, camera=None) -> Rectification:
+def rectify(grey, rig=None, camera=None, *, focal_px: float | None = None) -> Rectification:
     """Markers when the rig has them (falling back to the rim when too few are seen), else the rim.
 
-    ``rig`` and ``camera`` may be paths, dicts or loaded objects.
+    ``rig`` and ``camera`` may be paths, dicts or loaded objects. ``focal_px``: this photo's
+    focal length in px when there is no camera file (e.g. ``focal_px_from_exif(path,
+    grey.shape[1::-1])``); used by the rim path only.
     """
     from ..formats import load_camera, load_rig
 
@@ -42,7 +49,7 @@ def rectify(grey, rig=None, camera=None) -> Rectification:
             if rect:
                 return rect
             from .rim import rectify_rim
-            fallback = rectify_rim(grey, camera, radius_mm=radius_mm) if rig.plate.shape == "circle" else None
+            fallback = rectify_rim(grey, camera, radius_mm=radius_mm, focal_px=focal_px) if rig.plate.shape == "circle" else None
             if fallback:
                 fallback.details["markers_failed"] = rect.reason
                 return fallback
@@ -54,4 +61,4 @@ def rectify(grey, rig=None, camera=None) -> Rectification:
                                  "a non-circular plate needs markers")
     from .rim import rectify_rim
 
-    return rectify_rim(grey, camera, radius_mm=radius_mm)
+    return rectify_rim(grey, camera, radius_mm=radius_mm, focal_px=focal_px)

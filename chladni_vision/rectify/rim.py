@@ -291,15 +291,15 @@ def _candidates(E: _Edges, max_arcs=20, max_hyp=12):
     return out[:max_hyp]
 
 
-def _radial_profiles(img, e, s_lo, n, step_px=0.5):
-    """Profiles along the lines from e's centre to n points of e, for s from 1 down to s_lo.
+def _radial_profiles(img, e, s_lo, n, step_px=0.5, s_hi=1.0):
+    """Profiles along the lines from e's centre to n points of e, for s from s_hi down to s_lo.
 
     Returns (s (m,), profiles (n, m), px per unit s (n,), points on e (n, 2))."""
     pts, _, _ = _ellipse_points(e, n)
     c = np.array(e[:2])
     L = np.hypot(*(pts - c).T)
     ds = step_px / float(L.min())
-    s = np.arange(1.0, s_lo, -ds)
+    s = np.arange(s_hi, s_lo, -ds)
     P = c + s[None, :, None] * (pts - c)[:, None, :]
     return s, _sample(img, P), L, pts
 
@@ -356,6 +356,165 @@ def _ring_inner(img, outer, n=180):
                     "ring_inlier_fraction": float(inl.sum() / n)}
 
 
+def _outermost_peak(grad_abs, thresh):
+    """Index of the first local maximum above ``thresh`` along each row (rows run from outside
+    inward), with its sub-sample offset; -1 where none."""
+    g0, g1, g2 = grad_abs[:, :-2], grad_abs[:, 1:-1], grad_abs[:, 2:]
+    peak = (g1 >= g0) & (g1 > g2) & (g1 > np.asarray(thresh).reshape(-1, 1))
+    has = peak.any(axis=1)
+    j = np.argmax(peak, axis=1) + 1
+    r = np.arange(len(j))
+    a, b, c = grad_abs[r, j - 1], grad_abs[r, j], grad_abs[r, np.minimum(j + 1, grad_abs.shape[1] - 1)]
+    den = a - 2 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sub = np.where(den < 0, 0.5 * (a - c) / den, 0.0)
+    return np.where(has, j, -1), np.clip(np.nan_to_num(sub), -0.5, 0.5)
+
+
+def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer"):
+    """The outer boundary of the region that ``e`` approximates (reduced image), or None.
+
+    Along radial lines from s = 1 + reach down to 1 - reach (of e), the OUTERMOST gradient peak
+    stronger than ``frac`` of the line's strongest (and than the noise) is taken, whatever its
+    sign: the plate ends where the table begins, so a bright band of sand piled against a
+    clamped rim (whose inner edge is often the stronger step, of the same sign as the rim's)
+    and a dark plate both end there. Refitted robustly and re-centred ``rounds`` times.
+    Returns (ellipse, inlier fraction of the visible angles, sustained contrast, tau).
+    """
+    h, w = img.shape
+    for _ in range(rounds):
+        s, prof, L, pts = _radial_profiles(img, e, 1.0 - reach, n, 0.5, s_hi=1.0 + reach)
+        c = np.array(e[:2])
+        P_out = c + (1.0 + reach) * (pts - c)
+        vis = (P_out[:, 0] >= 0) & (P_out[:, 0] <= w - 1) & (P_out[:, 1] >= 0) & (P_out[:, 1] <= h - 1)
+        if vis.sum() < 0.5 * n:
+            return None
+        ga = np.abs(np.gradient(prof, axis=1))
+        thr = np.maximum(frac * ga.max(axis=1), 1.5)    # grey levels per half px
+        if rule == "outer":
+            j, sub = _outermost_peak(ga, thr)
+        else:       # the strongest step (a hard shadow beside the plate is outermost)
+            j = np.clip(np.argmax(ga, axis=1), 1, ga.shape[1] - 2)
+            r_ = np.arange(len(j))
+            a_, b_, c_ = ga[r_, j - 1], ga[r_, j], ga[r_, j + 1]
+            den = a_ - 2 * b_ + c_
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sub = np.clip(np.nan_to_num(np.where(den < 0, 0.5 * (a_ - c_) / den, 0.0)), -0.5, 0.5)
+        good = (j > 0) & vis
+        if good.sum() < 20:
+            return None
+        ds = s[0] - s[1]
+        k = s[np.maximum(j, 0)] - sub * ds
+        q = (c + k[:, None] * (pts - c))[good]
+        fit = _robust_ellipse(q, 1.5, rng, iters=40, trim_rounds=2)
+        if fit is None or not _credible_shape(fit[0], img.shape):
+            return None
+        e_new = fit[0]
+        still = _same(e_new, e, 0.005)
+        e = e_new
+        if still:
+            break
+    inl_frac = float(np.sum(np.abs(ellipse_distance(e, q)) < 1.5) / max(1, vis.sum()))
+    st = _border_stats(img, e, n)
+    return None if st is None else (e, inl_frac) + st
+
+
+def _border_stats(img, e, n=180):
+    """(sustained, tau): the fraction of the visible angles where the inside of e (3-15 % of its
+    size in) differs from just outside it (2-7 %) by more than tau (4 sigma of the outside's
+    variation, >= 8 grey levels). A sand line returns to the plate's level on its inner side, a
+    plate does not."""
+    h, w = img.shape
+    s, prof, L, pts = _radial_profiles(img, e, 0.85, n, 0.5, s_hi=1.08)
+    c = np.array(e[:2])
+    P_out = c + 1.07 * (pts - c)
+    vis = (P_out[:, 0] >= 0) & (P_out[:, 0] <= w - 1) & (P_out[:, 1] >= 0) & (P_out[:, 1] <= h - 1)
+    if vis.sum() < 0.3 * n:
+        return None
+    # Windows in units of e's size along each line (>= 2 px from the edge for small ellipses).
+    m = max(2.0 / float(L.min()), 0.02)
+    out_w = (s >= 1.0 + m) & (s <= 1.07)
+    in_w = (s >= 0.85) & (s <= 1.0 - max(m, 0.03))
+    if out_w.sum() < 2 or in_w.sum() < 2:
+        return None
+    ref = np.median(prof[:, out_w], axis=1)
+    ins = np.median(prof[:, in_w], axis=1)
+    dev = np.abs(prof[:, out_w] - ref[:, None])
+    tau = max(8.0, 4.0 * 1.4826 * float(np.median(dev)))
+    sustained = float(np.mean((np.abs(ins - ref) > tau)[vis]))
+    return sustained, tau
+
+
+_MIN_BORDER_INLIERS = 0.5   # fraction of the visible angles on the fitted border (reduced image)
+_MIN_SUSTAINED = 0.6        # fraction of the angles where the inside differs from the outside
+
+
+def _region_borders(starts, img, rng, max_expand=6):
+    """Borders of regions (``_boundary``) from candidate ellipses, deduplicated.
+
+    The best borders are expanded by 1.2x steps until a region's border is met: a nodal
+    circle's sand (plate on both sides, or a band like a clamp ring) is concentric with the
+    rim, so this reaches a rim whose own edge was too broken to propose it.
+    """
+    out = []
+
+    def add(b):
+        if b is None or any(_same(b[0], o[0], 0.01) for o in out):
+            return False
+        out.append(b)
+        return True
+
+    lines = []
+    for rule in ("outer",):
+        done = []
+        for e in starts:
+            if any(_same(e, o, 0.06) for o in done):
+                continue            # it would converge to a border already found
+            b = _boundary(img, e, rng, rule=rule)
+            if b is None:
+                continue
+            done.append(b[0])
+            if add(b) and b[1] >= _MIN_BORDER_INLIERS:
+                lines.append(b)
+    h, w = img.shape
+    for b in sorted(lines, key=lambda b: -b[1])[:3]:
+        e = b[0]
+        for _ in range(max_expand):
+            e = (e[0], e[1], 1.2 * e[2], 1.2 * e[3], e[4])
+            if e[3] > 0.75 * max(h, w):
+                break
+            nb = _boundary(img, e, rng)
+            if nb is None:
+                continue
+            add(nb)
+            e = nb[0]
+            if nb[2] >= _MIN_SUSTAINED and nb[1] >= _MIN_BORDER_INLIERS:
+                break
+    return out
+
+
+_MAX_RING_ROUGHNESS = 2.5   # band / outside texture ratio above which a "ring" is a band of sand
+
+
+def _band_roughness(g, outer, inner, n=1440):
+    """How grainy the band between two concentric ellipses is (full-resolution photo), relative
+    to what lies just outside it: the robust spread of differences between neighbouring samples
+    along the band's middle over the same just outside. A clamp ring is smooth like the table
+    (metal, plastic, wood), sand is grains: ratios ~1 against >> 1."""
+    def mid(e1, e2, f):
+        return tuple(e1[i] + f * (e2[i] - e1[i]) for i in range(4)) + (e1[4],)
+
+    width = outer[3] - inner[3]
+    out = (outer[0], outer[1], outer[2] + 0.5 * width, outer[3] + 0.5 * width, outer[4])
+
+    def spread(e):
+        pts, _, _ = _ellipse_points(e, n)
+        v = _sample(g, pts)
+        return 1.4826 * float(np.median(np.abs(np.diff(v)))) + 1.0
+
+    return spread(mid(outer, inner, 0.5)) / spread(out)
+
+
 def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> RimFit:
     """Find the plate rim as an ellipse in a grey (or BGR) photo.
 
@@ -384,7 +543,8 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         pol = int(np.sign(np.sum(sg))) if len(sg) else 0
     else:
         scored = []
-        for e in _candidates(E):
+        cands = _candidates(E)
+        for e in cands:
             e = _grow(E, e)
             if e is None or any(_same(e, q[0]) for q in scored):
                 continue
@@ -397,24 +557,63 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             sign = int(np.sign(np.sum(sg))) if len(sg) and pol >= 0.8 else 0
             scored.append((e, cov, vis, pol, far, near, step_ok, sign))
         details["candidates"] = len(scored)
-        # Consistent polarity keeps clutter out; an edge round nearly all its perimeter needs none.
-        credible = [c for c in scored if c[1] >= _MIN_COVERAGE and c[2] >= 0.6 and c[6]
-                    and (c[3] >= 0.5 or c[1] >= 0.85)]
+        bounds = _region_borders([c[0] for c in scored] + [e for e in cands if not any(
+            _same(e, c[0], 0.05) for c in scored)], E.img, np.random.default_rng(seed))
+        # Edges the old way (coverage by edge pixels, consistent polarity) that are region borders
+        # too: a clamp ring's outer edge on a table of about its brightness is too weak for the
+        # outermost-peak rule of _boundary, yet clean.
+        for c in scored:
+            if (c[1] >= _MIN_COVERAGE and c[2] >= 0.6 and c[6] and (c[3] >= 0.5 or c[1] >= 0.85)
+                    and not any(_same(c[0], b[0], 0.01) for b in bounds)):
+                st = _border_stats(E.img, c[0])
+                if st is not None:
+                    bounds.append((c[0], c[1]) + st)
+        details["borders"] = len(bounds)
+        # A clamp ring as bright as the table is no step at the ring's outer edge, yet the
+        # border of a region: the ring, found by _ring_inner.
+        # A ring inside the border of a larger region is sand on a plate (a nodal circle's line
+        # looks like a band too): a clamp ring's outer edge is the outermost border.
+        regions = [b for b in bounds if b[1] >= _MIN_BORDER_INLIERS and b[2] >= _MIN_SUSTAINED]
+        for i, b in enumerate(bounds):
+            inside = any(o[0][3] > 1.05 * b[0][3] and math.hypot(o[0][0] - b[0][0], o[0][1] - b[0][1])
+                         < 0.5 * o[0][3] for o in regions)
+            if b[1] >= _MIN_BORDER_INLIERS and b[2] < _MIN_SUSTAINED and not inside:
+                rg = _ring_inner(E.img, b[0])
+                if rg is not None and _band_roughness(g, _scale_ellipse(b[0], sx), _scale_ellipse(
+                        rg[0], sx)) <= _MAX_RING_ROUGHNESS:
+                    bounds[i] = (b[0], b[1], max(b[2], rg[2]["ring_sustained"]), b[3])
+        credible = [b for b in bounds if b[1] >= _MIN_BORDER_INLIERS and b[2] >= _MIN_SUSTAINED]
         if not credible:
-            top = max(scored, key=lambda c: c[1], default=None)
+            top = max(bounds, key=lambda b: b[1] * b[2], default=None)
             why = ("no elliptic edge was found" if top is None else
-                   f"the best elliptic edge covers {100 * top[1]:.0f} % of its perimeter"
-                   + ("" if top[6] else " and is a line, not the border of a region"))
+                   f"the best elliptic border fits {100 * top[1]:.0f} % of its perimeter"
+                   + ("" if top[2] >= _MIN_SUSTAINED else " and is a line, not the border of a region"))
             return RimFit(False, f"not circular: no circular plate rim found ({why})", details=details)
-        best_score = max(c[1] * (0.5 + 0.5 * c[3]) for c in credible)
-        strong = [c for c in credible if c[1] * (0.5 + 0.5 * c[3]) >= 0.75 * best_score]
-        chosen = max(strong, key=lambda c: c[0][2] * c[0][3])
-        best, cov, pol = chosen[0], chosen[1], chosen[7]
-        concentric = [(c[0], "inner") for c in credible
-                      if c is not chosen and c[0][2] < best[2] and _concentric_with(c[0], best)]
+        best_fit = max(b[1] for b in credible)
+        strong = [b for b in credible if b[1] >= 0.75 * best_fit]
+        # A weaker border concentric with a strong one and enclosing it is the plate around its
+        # nodal circles (a rim broken by sand piled on it), not clutter.
+        strong += [b for b in credible if b[1] < 0.75 * best_fit and any(
+            b[0][3] > 1.1 * o[0][3] and _concentric_with(o[0], b[0], centre_frac=0.05, ratio_tol=0.06)
+            for o in strong)]
+        chosen = max(strong, key=lambda b: b[0][2] * b[0][3])
+        best = chosen[0]
+        _, sg, cov, _ = _support(E, best, 1.5)
+        pol = int(np.sign(np.sum(sg))) if len(sg) and abs(np.mean(sg)) >= 0.8 else 0
+        mode = "outer"
+        details.update(border_fit=chosen[1], border_sustained=chosen[2])
+        concentric = [(b[0], "inner") for b in bounds
+                      if b is not chosen and b[0][2] < 0.97 * best[2] and _concentric_with(b[0], best)]
     # The clamp-ring rule (membranes: the rim is the ring's inner edge).
     ring = _ring_inner(E.img, best)
     outer_small = None
+    if ring is not None:
+        rough = _band_roughness(g, _scale_ellipse(best, sx), _scale_ellipse(ring[0], sx))
+        details["ring_roughness"] = rough
+        if rough > _MAX_RING_ROUGHNESS:
+            # A grainy band: sand piled against a clamped plate's rim, not a clamp ring.
+            details["band_is_sand"] = True
+            ring = None
     if ring is not None:
         outer_small, outer_pol = best, pol
         best, tau, rd = ring
@@ -441,24 +640,39 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
     return RimFit(True, None, e_fit, pts, inl, resid, float(cov), int(pol), conc, details)
 
 
+def _ransac_conics(q, tol, rng, iters):
+    """Batched RANSAC (MSAC) on 6-point conics (explicit rng): the inlier mask of the best ellipse
+    hypothesis (|Sampson distance| < tol px), or None. All hypotheses are fitted and scored at
+    once (SVD null vectors of the 6 x 6 design matrices on conditioned points)."""
+    o = q.mean(axis=0)
+    sc = math.sqrt(np.mean(np.sum((q - o) ** 2, axis=1)))
+    if not sc > 0:
+        return None
+    x, y = ((q - o) / sc).T
+    D = np.c_[x * x, x * y, y * y, x, y, np.ones_like(x)]            # (N, 6)
+    idx = np.argpartition(rng.random((iters, len(q))), 6, axis=1)[:, :6]   # 6 distinct points each
+    _, _, Vt = np.linalg.svd(D[idx])                                # (iters, 6, 6)
+    A, B, C, Dd, E, F = Vt[:, -1, :].T                              # conic coefficients
+    ok = B * B - 4 * A * C < 0                                      # ellipses only
+    if not ok.any():
+        return None
+    f = D @ Vt[:, -1, :].T                                          # (N, iters) algebraic
+    gx = 2 * A[None] * x[:, None] + B[None] * y[:, None] + Dd[None]
+    gy = B[None] * x[:, None] + 2 * C[None] * y[:, None] + E[None]
+    d = np.abs(f) / np.maximum(np.hypot(gx, gy), 1e-12) * sc          # px
+    # MSAC: truncated quadratic cost, so a tight fit beats a loose one with a few more inliers.
+    cost = np.where(ok, np.minimum(d * d, tol * tol).sum(axis=0), np.inf)
+    k = int(np.argmin(cost))
+    return d[:, k] < tol
+
+
 def _robust_ellipse(q, tol, rng, iters=80, trim_rounds=3):
     """RANSAC on 6-point conics (explicit rng), then trimmed least squares: (ellipse, inliers) or None."""
     if len(q) < 20:
         return None
-    best_inl, best_n = None, -1
-    for _ in range(iters):
-        C = fit_conic(q[rng.choice(len(q), 6, replace=False)])
-        e2 = None if C is None else ellipse_from_conic(C)
-        if e2 is None or e2[3] / e2[2] < _MIN_AXIS_RATIO * 0.8:
-            continue
-        inl = np.abs(ellipse_distance(e2, q)) < tol
-        if inl.sum() > best_n:
-            best_inl, best_n = inl, int(inl.sum())
-            if best_n > 0.9 * len(q):
-                break
-    if best_inl is None or best_n < 12:
+    inl = _ransac_conics(q, tol, rng, iters)
+    if inl is None or inl.sum() < 12:
         return None
-    inl = best_inl
     for _ in range(trim_rounds):
         C = fit_conic(q[inl])
         e2 = None if C is None else ellipse_from_conic(C)
@@ -469,8 +683,11 @@ def _robust_ellipse(q, tol, rng, iters=80, trim_rounds=3):
         inl = np.abs(d) < max(3.0 * mad, 0.5)
         if inl.sum() < 12:
             return None
-    e2 = ellipse_from_conic(fit_conic(q[inl]))
-    return None if e2 is None else (e2, inl)
+    C = fit_conic(q[inl])
+    e2 = None if C is None else ellipse_from_conic(C)
+    if e2 is None or e2[3] / e2[2] < _MIN_AXIS_RATIO * 0.8:
+        return None
+    return e2, inl
 
 
 def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
@@ -516,6 +733,13 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
         gs_w = np.where(win, gs, -np.inf)
         j = np.clip(np.argmax(gs_w, axis=1), 1, len(offs) - 2)
         valid_mode = has
+    elif mode == "outer":
+        # The outermost strong step of either sign (the plate's border, not the strongest edge:
+        # sand piled inside a clamped rim makes a stronger step of the same sign).
+        gs = np.abs(grad)
+        jr, _ = _outermost_peak(gs[:, ::-1], np.maximum(0.35 * gs.max(axis=1), 0.5))
+        valid_mode = jr > 0
+        j = np.clip(len(offs) - 1 - jr, 1, len(offs) - 2)
     else:
         gs = grad * polarity if polarity != 0 else np.abs(grad)
         j = np.clip(np.argmax(gs, axis=1), 1, len(offs) - 2)
@@ -531,11 +755,19 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
     q = (pts + off[:, None] * nrm)[valid]
     if len(q) < 20:
         return None
-    fit = _robust_ellipse(q, max(1.0, 0.4 * sx), np.random.default_rng(seed))
-    if fit is None or fit[1].sum() < 20:
+    # Three RANSAC starts (one generator, explicit seed): the tightest fit that keeps >= 80 % of
+    # the largest inlier set (a start may settle on the edge and sand piled against it).
+    rng = np.random.default_rng(seed)
+    fits = []
+    for _ in range(3):
+        fit = _robust_ellipse(q, max(1.0, 0.4 * sx), rng)
+        if fit is not None and fit[1].sum() >= 20:
+            e2, inl = fit
+            fits.append((e2, inl, float(np.sqrt(np.mean(ellipse_distance(e2, q[inl]) ** 2)))))
+    if not fits:
         return None
-    e2, inl = fit
-    resid = float(np.sqrt(np.mean(ellipse_distance(e2, q[inl]) ** 2)))
+    n_max = max(int(f[1].sum()) for f in fits)
+    e2, inl, resid = min((f for f in fits if f[1].sum() >= 0.8 * n_max), key=lambda f: f[2])
     return e2, q, inl, resid
 
 
@@ -619,15 +851,56 @@ def _h_with_normal(n, K, pts_u):
     return H / H[2, 2]
 
 
+#: Focal lengths of real phones and compacts span about 0.8-1.2 x the long side (wider for some
+#: ultra-wide and tele modules): the range an assumed focal length is uncertain by.
+_FOCAL_RANGE = (0.8, 1.2)
+
+
+def _pose_for(C, K, others, pp_rule=True):
+    """The chosen circle pose for camera matrix K (the rule of rectify_rim), or None."""
+    sols, k, mis = _best_pose(C, K, others)
+    if not sols:
+        return None
+    if len(sols) == 2 and mis is None and pp_rule:
+        pp = np.array([[K[0, 2], K[1, 2]]])
+        k = int(np.argmin([float(np.hypot(*apply_h(s_["H_circle_from_img"], pp)[0])) for s_ in sols]))
+    return sols[k]
+
+
+def _affine_h(ellipse_u) -> np.ndarray:
+    """Undistorted px -> circle frame (radii): the affine map of the rim's ellipse onto the unit
+    circle (x along the ellipse's major axis). Exact only for a fronto-parallel plate."""
+    xc, yc, a, b, th = ellipse_u
+    c, s_ = math.cos(math.radians(th)), math.sin(math.radians(th))
+    A = np.diag([1.0 / a, 1.0 / b, 1.0]) @ np.array([[c, s_, 0], [-s_, c, 0], [0, 0, 1.0]]) \
+        @ np.array([[1, 0, -xc], [0, 1, -yc], [0, 0, 1.0]])
+    return A
+
+
 def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = None, hint=None, *,
-                rim: RimFit | None = None, seed: int = 0) -> Rectification:
+                rim: RimFit | None = None, seed: int = 0, focal_px: float | None = None,
+                model: str = "auto") -> Rectification:
     """Rectify the plate plane from its rim alone.
 
     ``radius_mm``: the plate radius; without it the plate frame is in plate radii
     (``units == "radius"``). ``camera``: undistorts the rim and gives the true K; without one a
-    pinhole is assumed (``details["camera_assumed"]``, ``details["focal_px"]``). ``rim``: a
-    RimFit already found. Falsy with a reason when no circular rim is found.
+    pinhole is assumed (``details["camera_assumed"]``, ``details["focal_px"]``). ``focal_px``:
+    the focal length in px of THIS photo when known without a calibration (e.g. from EXIF:
+    ``focal_px_from_exif``); ignored when ``camera`` is given. ``model``: "auto" (perspective
+    pose from the conic, the affine map when the conic gives none), "pinhole" or "affine"
+    (ellipse -> circle; exact only for a frontal view). ``rim``: a RimFit already found. Falsy
+    with a reason when no circular rim is found.
+
+    ``details["centre_uncertainty_mm"]`` (plate radii without ``radius_mm``): how far the plate
+    centre may be off, from the rim fit and, without a camera, from the focal length's range
+    (0.8-1.2 x the long side when assumed, +-5 % when given or estimated), given the pose
+    choice; ``pose_ambiguous`` / ``alternative_center_shift`` say whether the other solution of
+    the conic is also possible.
     """
+    if model not in ("auto", "pinhole", "affine"):
+        raise ValueError(f"model must be 'auto', 'pinhole' or 'affine', got {model!r}")
+    if focal_px is not None and not (np.isfinite(focal_px) and focal_px > 0):
+        raise ValueError(f"focal_px must be a positive number of px, got {focal_px!r}")
     g = as_grey8(grey, "grey")
     h, w = g.shape
     cam = camera_for(camera, (w, h))
@@ -644,21 +917,30 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     # ragged sand circle from the reduced image would decide it by its noise.
     others = [undistort_px(_ellipse_points(ce, 180)[0], cam)
               for ce, kind, res in rim.concentric if kind == "ring-outer" and res is not None and res < 1.0]
+    focal_rel = None             # relative range of the focal length (None: calibrated camera)
     if cam is not None:
         K = cam.K
     else:
         K = assumed_camera((w, h)).K
         f_est = None
-        if others:
+        if focal_px is not None:
+            f_est, src, focal_rel = float(focal_px), "given", (0.95, 1.05)
+        elif others:
             f_est, rise = _estimate_focal(C, K, others, (w, h))
             details["focal_constraint"] = rise
+            src, focal_rel = "clamp ring", (0.95, 1.05)
         if f_est is not None:
             K = assumed_camera((w, h), f_est).K
+        else:
+            src, focal_rel = "assumed max(w, h)", _FOCAL_RANGE
         details["focal_px"] = float(K[0, 0])
-        details["focal_source"] = "clamp ring" if f_est is not None else "assumed max(w, h)"
-    sols, k, mis = _best_pose(C, K, others)
+        details["focal_source"] = src
+    scale = float(radius_mm) if radius_mm else 1.0
+    sols, k, mis = ([], 0, None) if model == "affine" else _best_pose(C, K, others)
     if not sols:
-        return failed("rim", "the rim ellipse gives no plane orientation (degenerate conic)", **rim.details)
+        if model == "pinhole":
+            return failed("rim", "the rim ellipse gives no plane orientation (degenerate conic)", **rim.details)
+        return _finish_affine(C, pts_u, cam, rim, radius_mm, scale, details, K)
     if len(sols) == 2:
         if mis is not None:
             details["pose_choice"] = "concentric circles"
@@ -697,15 +979,38 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     b_px = float(rim.ellipse[3])
     tilt_noise = math.degrees(math.sqrt(2 * 0.5 / max(b_px, 1.0)))
     details["tilt_noise_deg"] = tilt_noise
+    # The centre's sensitivity to that noise: how far a frontal plane would put it, scaled to
+    # the noise (all of it for a view taken as frontal).
+    H_front = _h_with_normal(np.array([0.0, 0.0, 1.0]), K, pts_u)
+    c_front = apply_h(np.linalg.inv(H_front), [[0.0, 0.0]])
+    n_in = int(np.sum(rim.inliers)) if rim.inliers is not None else 1
+    sig = 0.2 + (rim.residual_px or 0.0) / math.sqrt(max(n_in, 1))     # px: 0.2 px systematic
+    th = math.radians(sol["tilt_deg"])
+    dth = min(math.sqrt(2 * sig / max(b_px, 1.0)), sig / max(b_px * math.sin(th), 1e-9))
+    tilt_term = scale * float(np.hypot(*apply_h(H_circle, c_front)[0])) * (
+        1.0 if sol["tilt_deg"] < tilt_noise else min(1.0, dth / max(th, 1e-9)))
     if sol["tilt_deg"] < tilt_noise:
-        H_circle = _h_with_normal(np.array([0.0, 0.0, 1.0]), K, pts_u)
+        H_circle = H_front
         sol = {**sol, "tilt_deg": 0.0}
         details["frontal"] = True
         details["pose_ambiguous"] = False
-    scale = float(radius_mm) if radius_mm else 1.0
     H = np.diag([scale, scale, 1.0]) @ H_circle
     details.update(tilt_deg=sol["tilt_deg"], camera_assumed=cam is None, rim_coverage=rim.coverage,
-                   rim_residual_px=rim.residual_px)
+                   rim_residual_px=rim.residual_px, model="pinhole")
+    # How far the centre moves over the focal length's range (same pose rule), in plate units.
+    focal_term = 0.0
+    if focal_rel is not None and not details.get("frontal"):
+        for fr in focal_rel:
+            Kf = K.copy()
+            Kf[0, 0] *= fr
+            Kf[1, 1] *= fr
+            sf = _pose_for(C, Kf, others)
+            if sf is not None:
+                cf = apply_h(np.linalg.inv(sf["H_circle_from_img"]), [[0.0, 0.0]])
+                focal_term = max(focal_term, float(np.hypot(*apply_h(H, cf)[0])))
+        details["centre_uncertainty_focal"] = focal_term
+    details["centre_uncertainty_tilt"] = tilt_term
+    focal_term = math.hypot(focal_term, tilt_term)
     rect = Rectification(ok=True, method="rim", H_plate_from_img=H / H[2, 2], camera=cam,
                          residual_px=rim.residual_px, rim_ellipse_px=rim.ellipse,
                          radius_mm=float(radius_mm) if radius_mm else None,
@@ -713,4 +1018,41 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     rect = finish(rect)
     if rect.plate_radius_px and rim.residual_px is not None and radius_mm:
         rect.residual_mm = float(rim.residual_px * radius_mm / rect.plate_radius_px)
+    _uncertainty(rect, rim, scale, focal_term)
+    return rect
+
+
+def _uncertainty(rect, rim, scale, focal_term):
+    """details["centre_uncertainty_mm"] (plate units): the rim fit's centre error (its residual
+    over sqrt(inliers) plus a 0.3 px systematic edge bias, from light, bevels and sand) and
+    the focal term, added in quadrature."""
+    n = int(np.sum(rim.inliers)) if rim.inliers is not None else 1
+    per_px = scale / rect.plate_radius_px if rect.plate_radius_px else 0.0
+    fit = (0.3 + (rim.residual_px or 0.0) / math.sqrt(max(n, 1))) * per_px
+    rect.details["centre_uncertainty_mm"] = float(math.hypot(fit, focal_term))
+
+
+def _finish_affine(C, pts_u, cam, rim, radius_mm, scale, details, K):
+    """The affine rectification: the rim's ellipse (undistorted px) -> the plate's circle."""
+    e_u = ellipse_from_conic(C)
+    if e_u is None:
+        return failed("rim", "the rim is no ellipse (degenerate conic)", **rim.details)
+    H = np.diag([scale, scale, 1.0]) @ _affine_h(e_u)
+    # The perspective shift of the centre it ignores, estimated with the (assumed) pinhole.
+    sol = _pose_for(C, K, [])
+    shift = 0.0
+    if sol is not None:
+        cf = apply_h(np.linalg.inv(sol["H_circle_from_img"]), [[0.0, 0.0]])
+        shift = float(np.hypot(*apply_h(H, cf)[0]))
+    details.update(model="affine", tilt_deg=math.degrees(math.acos(min(1.0, e_u[3] / e_u[2]))),
+                   camera_assumed=cam is None, rim_coverage=rim.coverage, rim_residual_px=rim.residual_px,
+                   affine_perspective_shift=shift, pose_ambiguous=False)
+    rect = Rectification(ok=True, method="rim", H_plate_from_img=H / H[2, 2], camera=cam,
+                         residual_px=rim.residual_px, rim_ellipse_px=rim.ellipse,
+                         radius_mm=float(radius_mm) if radius_mm else None,
+                         units="mm" if radius_mm else "radius", details=details)
+    rect = finish(rect)
+    if rect.plate_radius_px and rim.residual_px is not None and radius_mm:
+        rect.residual_mm = float(rim.residual_px * radius_mm / rect.plate_radius_px)
+    _uncertainty(rect, rim, scale, 1.25 * shift)
     return rect
