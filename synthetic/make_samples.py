@@ -1,6 +1,6 @@
 """Render the photos in samples/ (reproducible; 5 MB at most in all).
 
-    /work/venv/bin/python synthetic/make_samples.py [OUT_DIR]
+    /work/venv/bin/python synthetic/make_samples.py [OUT_DIR] [--only STEM ...]
 """
 from __future__ import annotations
 
@@ -42,13 +42,34 @@ SAMPLES = {
                        look=Look(plate="black-steel", table="wood"),
                        sand=Sand(n_grains=30000, colour="white"),
                        degrade=Degradations(noise=1.0, jpeg_quality=88)), 6, "jpg"),
+    # A phone snapshot of pepper on a white drum head: dark sand, noise reduction, halos, JPEG 68.
+    "phone-dark": (Scene(model="clamped-membrane", m=1, n=2, phi_deg=40.0, camera=default_camera((2000, 1500)),
+                         pose=Pose(tilt_deg=18.0, tilt_azimuth_deg=140.0, roll_deg=-20.0),
+                         look=Look(plate="drum-white", table="wood", wear=0.4),
+                         sand=Sand(n_grains=50000, colour="pepper", grain_mm=0.35, continuous=0.5),
+                         degrade=Degradations(noise=2.5, motion_px=2.5, motion_angle_deg=60.0, hard_light=0.6,
+                                              light_angle_deg=300.0, phone=0.9, sharpen=0.0,
+                                              jpeg_quality=68)), 7, "jpg"),
+    # A black square plate with a centre bolt (rectangular membrane (3, 2)): not circular.
+    "square": (Scene(model="rectangular-membrane", m=3, n=2, camera=default_camera((2000, 1500)),
+                     pose=Pose(tilt_deg=10.0, tilt_azimuth_deg=20.0, roll_deg=3.0),
+                     look=Look(plate="black-steel", table="grey-bench", centre_bolt=True, ring_mm=0.0),
+                     sand=Sand(n_grains=45000, colour="white", stray_fraction=0.15, grain_mm=0.45),
+                     degrade=Degradations(noise=1.5, jpeg_quality=85)), 8, "jpg"),
 }
 
 
 def main(argv):
+    """make_samples.py [OUT_DIR] [--only STEM ...]: render all samples, or only the named ones."""
+    only = None
+    if "--only" in argv:
+        i = argv.index("--only")
+        only, argv = set(argv[i + 1:]), argv[:i]
     out = Path(argv[0]) if argv else Path(__file__).resolve().parents[1] / "samples"
     total = 0
     for stem, (scene, seed, fmt) in SAMPLES.items():
+        if only is not None and stem not in only:
+            continue
         paths = write(render(scene, seed), out, stem, fmt)
         size = sum(Path(p).stat().st_size for p in paths.values())
         total += size

@@ -9,13 +9,14 @@ never the analysis stages. See docs/synthetic.md.
 """
 from __future__ import annotations
 
-from .scene import (DEFAULT_RANGES, PLATE_LOOKS, SAND_COLOURS, TABLES, Degradations, Look, Pose,
-                    Sand, Scene, Superposition, default_camera, default_rig, random_scene,
-                    scene_from_dict)
+from .scene import (DARK_SANDS, DEFAULT_RANGES, LIGHT_PLATES, PLATE_LOOKS, SAND_COLOURS, TABLES,
+                    Degradations, Look, Pose, Sand, Scene, Superposition, default_camera, default_rig,
+                    random_scene, scene_from_dict)
 
 __all__ = ["Scene", "Pose", "Sand", "Superposition", "Look", "Degradations", "default_camera",
            "default_rig", "random_scene", "scene_from_dict", "render", "write", "Rendered",
-           "DEFAULT_RANGES", "PLATE_LOOKS", "SAND_COLOURS", "TABLES", "render_dataset", "load_recipe"]
+           "DEFAULT_RANGES", "PLATE_LOOKS", "LIGHT_PLATES", "SAND_COLOURS", "DARK_SANDS", "TABLES",
+           "render_dataset", "load_recipe"]
 
 
 def __getattr__(name):

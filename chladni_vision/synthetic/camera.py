@@ -174,53 +174,90 @@ class RayGrid:
         big = self._upsampled(np.dstack([self.nodes, self.node_ok]), x0, y0, w, h)
         return big[..., 0], big[..., 1], big[..., 2] > 0.999
 
-    def _upsampled(self, nodes, x0=0, y0=0, w=None, h=None):
+    def _upsampled(self, nodes, x0=0, y0=0, w=None, h=None, scale: int = 1):
+        """Bilinear interpolation of a node array at the pixel centres of a block.
+
+        The block [y0:y0+h, x0:x0+w] is in pixels of the image reduced ``scale`` times (the
+        reduced pixel u covers full pixels scale*u .. scale*u + scale - 1); node j sits at
+        reduced pixel (j - 0.5) * step/scale - 0.5, so an integer resize is exact there too.
+        """
         import cv2
 
         W, H = self.view.image_size
+        if self.step % scale:
+            raise ValueError(f"scale: {scale} does not divide the grid step {self.step}")
+        s = self.step // scale
+        W, H = -(-W // scale), -(-H // scale)
         w = W - x0 if w is None else w
         h = H - y0 if h is None else h
-        s = self.step
         # Only the rows/columns of nodes that the block needs, then an exact integer resize.
         j0, j1 = (x0 + s) // s - 1, -(-(x0 + w + s) // s) + 1
         i0, i1 = (y0 + s) // s - 1, -(-(y0 + h + s) // s) + 1
         j0, i0 = max(j0, 0), max(i0, 0)
         j1, i1 = min(j1, self.nx), min(i1, self.ny)
         sub = np.ascontiguousarray(nodes[i0:i1, j0:j1])
-        big = cv2.resize(sub, ((j1 - j0) * s, (i1 - i0) * s), interpolation=cv2.INTER_LINEAR)
+        if s == 1:
+            big = sub
+        else:
+            big = cv2.resize(sub, ((j1 - j0) * s, (i1 - i0) * s), interpolation=cv2.INTER_LINEAR)
         # Border rows of a sub-block would be clamped by resize: the block must sit inside.
         oy, ox = s + y0 - i0 * s, s + x0 - j0 * s
         return big[oy:oy + h, ox:ox + w]
+
+    def _good(self, z_mm: float) -> np.ndarray:
+        """Per node: the ray hits the plane z in front of the camera and undistortion converged."""
+        nodes = self.nodes.astype(np.float64)
+        _, _, hit = self.intersect(nodes[..., 0], nodes[..., 1], z_mm)
+        return (hit & (self.node_ok > 0.5)).astype(np.float32)
+
+    def maps(self, z_mm: float = 0.0, scale: int = 1, box=None):
+        """Plate coordinates (X, Y, valid) on the plane z = z_mm at the pixel centres of the image
+        reduced ``scale`` times (1, 2, 4, 8), over a block box = (x0, y0, x1, y1) of it
+        (default: all of it, ceil(W / scale) x ceil(H / scale)). float32, bool.
+        """
+        import cv2
+
+        W, H = self.view.image_size
+        x0, y0, x1, y1 = box if box is not None else (0, 0, -(-W // scale), -(-H // scale))
+        big = self._upsampled(self.nodes, x0, y0, x1 - x0, y1 - y0, scale)
+        XY = cv2.perspectiveTransform(np.ascontiguousarray(big).reshape(1, -1, 2),
+                                      self.H_plane_from_norm(z_mm)).reshape(big.shape)
+        valid = self._upsampled(self._good(z_mm), x0, y0, x1 - x0, y1 - y0, scale) > 0.999
+        return XY[..., 0], XY[..., 1], valid
 
     def plane_maps(self, z_mm: float = 0.0):
         """Per-pixel plate coordinates on the plane z = z_mm: (X, Y, valid), float32.
 
         valid: the ray hits the plane in front of the camera and the undistortion converged.
         """
-        import cv2
-
-        W, H = self.view.image_size
-        s = self.step
-        big = cv2.resize(self.nodes, (self.nx * s, self.ny * s), interpolation=cv2.INTER_LINEAR)
-        XY = cv2.perspectiveTransform(big.reshape(1, -1, 2), self.H_plane_from_norm(z_mm))
-        XY = XY.reshape(big.shape)[s:s + H, s:s + W]  # views: no copy of 12 MP arrays
-        # Rays that miss the plane (beyond the horizon) or where undistortion failed, per node.
-        nodes = self.nodes.astype(np.float64)
-        _, _, hit = self.intersect(nodes[..., 0], nodes[..., 1], z_mm)
-        good = (hit & (self.node_ok > 0.5)).astype(np.float32)
-        valid = self._upsampled(good) > 0.999
-        return XY[..., 0], XY[..., 1], valid
+        return self.maps(z_mm, 1)
 
     def at(self, px, py):
         """(xn, yn, ok) at arbitrary pixel coordinates (float arrays of any shape, bilinear)."""
-        import cv2
-
         s = self.step
-        mx = ((np.asarray(px, dtype=np.float32) + 0.5) / s + 0.5).astype(np.float32)
-        my = ((np.asarray(py, dtype=np.float32) + 0.5) / s + 0.5).astype(np.float32)
-        shp = mx.shape
-        mx2, my2 = mx.reshape(-1, 1) if mx.ndim != 2 else mx, my.reshape(-1, 1) if my.ndim != 2 else my
-        out = cv2.remap(np.dstack([self.nodes, self.node_ok]), mx2, my2, cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE)
-        out = out.reshape(shp + (3,))
+        mx = (np.asarray(px, dtype=np.float32) + 0.5) / s + 0.5
+        my = (np.asarray(py, dtype=np.float32) + 0.5) / s + 0.5
+        out = remap_points(np.dstack([self.nodes, self.node_ok]), mx, my).reshape(mx.shape + (3,))
         return out[..., 0], out[..., 1], out[..., 2] > 0.999
+
+
+def remap_points(img, mx, my, interp=None, border=None) -> np.ndarray:
+    """cv2.remap at any number of points (any shape): returns (n, channels) float32.
+
+    cv2.remap wants maps under 32767 rows and columns, so the points go through in rows of 2048.
+    """
+    import cv2
+
+    mx = np.asarray(mx, np.float32).ravel()
+    my = np.asarray(my, np.float32).ravel()
+    n = mx.size
+    cols = 2048
+    rows = max(1, -(-n // cols))
+    pad = rows * cols - n
+    if pad:
+        mx = np.concatenate([mx, np.zeros(pad, np.float32)])
+        my = np.concatenate([my, np.zeros(pad, np.float32)])
+    out = cv2.remap(img, mx.reshape(rows, cols), my.reshape(rows, cols),
+                    cv2.INTER_LINEAR if interp is None else interp,
+                    borderMode=cv2.BORDER_REPLICATE if border is None else border)
+    return out.reshape(rows * cols, -1)[:n]

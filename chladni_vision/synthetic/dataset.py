@@ -37,7 +37,7 @@ _TOP_KEYS = {"name", "description", "seed", "count", "repeat", "image_size", "fo
              "stem"}
 INDEX_COLUMNS = ("stem", "file", "format", "model", "m", "n", "nodal_diameters", "nodal_circles",
                  "particles", "single_mode", "tilt_deg", "roll_deg", "tags_visible", "rim_visible",
-                 "radius_px", "n_grains", "noise", "defocus_px", "jpeg_quality", "seed")
+                 "radius_px", "n_grains", "noise", "defocus_px", "jpeg_quality", "seed", "superposition")
 
 
 def load_recipe(path) -> dict:
@@ -128,7 +128,8 @@ def _render_case(args):
             "rim_visible": t["rim"]["fully_visible"], "radius_px": round(t["plate"]["radius_px"], 2),
             "n_grains": t["grains"]["total"], "noise": round(sc.degrade.noise, 3),
             "defocus_px": round(sc.degrade.defocus_px, 3), "jpeg_quality": sc.degrade.jpeg_quality,
-            "seed": render_seed}
+            "seed": render_seed,
+            "superposition": "" if t["superposition"] is None else t["superposition"]["kind"]}
 
 
 def render_dataset(recipe, out_dir, *, limit: int | None = None, workers: int = 1, progress=None) -> Path:

@@ -22,7 +22,7 @@ def psf_kernel(defocus_px: float, motion_px: float, motion_angle_deg: float, len
 
     rad = max(defocus_px, 0.0) + max(motion_px, 0.0) / 2 + 3 * max(lens_blur_px, 0.0) + 1
     k = int(math.ceil(rad))
-    ss = 8
+    ss = 9  # odd: the supersampled kernels have a centre pixel (no half-sample shift)
     n = (2 * k + 1) * ss
     c = (n - 1) / 2
     yy, xx = (np.mgrid[0:n, 0:n] - c) / ss
@@ -47,15 +47,62 @@ def psf_kernel(defocus_px: float, motion_px: float, motion_angle_deg: float, len
     return (small / small.sum()).astype(np.float32)
 
 
+def _psf_or_none(deg):
+    """The PSF kernel of a Degradations, or None when it is (nearly) a delta."""
+    if deg.defocus_px <= 0.05 and deg.motion_px <= 0.05 and deg.lens_blur_px <= 0.05:
+        return None
+    return psf_kernel(deg.defocus_px, deg.motion_px, deg.motion_angle_deg, deg.lens_blur_px)
+
+
 def apply_psf(img: np.ndarray, deg) -> np.ndarray:
+    """The lens PSF (defocus disc * motion line * lens Gaussian) on a full (h, w, c) image."""
     import cv2
 
-    if deg.defocus_px <= 0.05 and deg.motion_px <= 0.05:
-        if deg.lens_blur_px <= 0.05:
-            return img
-        return cv2.GaussianBlur(img, (0, 0), deg.lens_blur_px, borderType=cv2.BORDER_REFLECT)
-    ker = psf_kernel(deg.defocus_px, deg.motion_px, deg.motion_angle_deg, deg.lens_blur_px)
+    ker = _psf_or_none(deg)
+    if ker is None:
+        return img
     return cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REFLECT)
+
+
+# RGGB sites (row, col phase) and the BGR channel sampled there.
+BAYER_SITES = (((0, 0), 2), ((0, 1), 1), ((1, 0), 1), ((1, 1), 0))
+
+
+def psf_mosaic(lin_bgr: np.ndarray, kernel) -> np.ndarray:
+    """The PSF-blurred image sampled at the Bayer sites only: an (h, w) float32 mosaic.
+
+    Exactly filter2D(lin_bgr, kernel) read at each site's channel, but computed per polyphase
+    component (quarter-size images, kernels of half the width): a third of the work, since
+    only one channel per pixel is ever needed. h and w must be even.
+    """
+    import cv2
+
+    h, w, _ = lin_bgr.shape
+    out = np.empty((h, w), np.float32)
+    if kernel is None:
+        for (sy, sx), ch in BAYER_SITES:
+            out[sy::2, sx::2] = lin_bgr[sy::2, sx::2, ch]
+        return out
+    K = np.asarray(kernel, np.float32)
+    c = K.shape[0] // 2
+    phases = {}
+    for (sy, sx), ch in BAYER_SITES:
+        acc = None
+        for ty in (0, 1):
+            for tx in (0, 1):
+                # Offsets u = 2p + ty - sy within [-c, c]; the sub-kernel rows are p_min..p_max.
+                p0, p1 = -((c + ty - sy) // 2), (c - ty + sy) // 2
+                q0, q1 = -((c + tx - sx) // 2), (c - tx + sx) // 2
+                rows = 2 * np.arange(p0, p1 + 1) + ty - sy + c
+                cols = 2 * np.arange(q0, q1 + 1) + tx - sx + c
+                sub = K[np.ix_(rows, cols)]
+                key = (ty, tx, ch)
+                if key not in phases:
+                    phases[key] = np.ascontiguousarray(lin_bgr[ty::2, tx::2, ch])
+                f = cv2.filter2D(phases[key], -1, sub, anchor=(-q0, -p0), borderType=cv2.BORDER_REFLECT)
+                acc = f if acc is None else cv2.add(acc, f)
+        out[sy::2, sx::2] = acc
+    return out
 
 
 def vignette(shape, strength: float, *, scale: float = 1.0, full_size=None) -> np.ndarray:
@@ -82,30 +129,55 @@ def illuminant(rng) -> np.ndarray:
     return np.array([1.0 - 0.25 * warm, 1.0, 1.0 + 0.25 * warm])
 
 
-def sensor(lin_bgr: np.ndarray, deg, rng, light_bgr: np.ndarray):
+def sensor(lin_bgr: np.ndarray, deg, rng, light_bgr: np.ndarray, irradiance: np.ndarray | None = None,
+           psf: bool = False):
     """Linear scene (h, w, 3) -> (raw uint16 RGGB mosaic, as-shot neutral (R, G, B) for the DNG).
 
-    Shot noise with a full well that shrinks with the gain ``deg.noise``, read noise, PRNU.
+    The scene radiance is lin_bgr * irradiance (h, w) (irradiance 1 when None); with psf=True
+    lin_bgr is first blurred by the scene's PSF (psf_mosaic; the irradiance is smooth on its
+    scale, so it multiplies after). Shot noise with a full well that shrinks with the gain
+    ``deg.noise``, and read noise.
     """
     h, w, _ = lin_bgr.shape
     sens = SENSOR_RGB_SENS * light_bgr
     gain = deg.exposure / sens.max()
-    mosaic = np.empty((h, w), np.float32)
+    ker = _psf_or_none(deg) if psf else None
+    if ker is not None and ker.shape[0] > 11 and h % 2 == 0 and w % 2 == 0:
+        # Wide kernels: filter2D would go through the DFT; per Bayer site is cheaper (exact).
+        mosaic = psf_mosaic(lin_bgr, ker)
+    else:
+        import cv2
+
+        src = lin_bgr if ker is None else cv2.filter2D(lin_bgr, -1, ker, borderType=cv2.BORDER_REFLECT)
+        mosaic = np.empty((h, w), np.float32)
+        for (dy, dx), ch in BAYER_SITES:
+            mosaic[dy::2, dx::2] = src[dy::2, dx::2, ch]
     # RGGB: R at (0, 0), G at (0, 1) and (1, 0), B at (1, 1); BGR channel indices 2, 1, 0.
-    mosaic[0::2, 0::2] = lin_bgr[0::2, 0::2, 2] * (sens[2] * gain)
-    mosaic[0::2, 1::2] = lin_bgr[0::2, 1::2, 1] * (sens[1] * gain)
-    mosaic[1::2, 0::2] = lin_bgr[1::2, 0::2, 1] * (sens[1] * gain)
-    mosaic[1::2, 1::2] = lin_bgr[1::2, 1::2, 0] * (sens[0] * gain)
+    # Gains per site, in DN above black (one pass with the irradiance, as a 2 x 2 pattern).
+    dn = WHITE_LEVEL - BLACK_LEVEL
+    site_gain = np.empty((2, 2), np.float32)
+    for (dy, dx), ch in BAYER_SITES:
+        site_gain[dy, dx] = sens[ch] * gain * dn
+    if irradiance is not None and h % 2 == 0 and w % 2 == 0:
+        g = irradiance.reshape(h // 2, 2, w // 2, 2) * site_gain[None, :, None, :]
+        mosaic *= g.reshape(h, w)
+        del g
+    else:
+        for (dy, dx), ch in BAYER_SITES:
+            m = mosaic[dy::2, dx::2]
+            if irradiance is not None:
+                m *= irradiance[dy::2, dx::2]
+            m *= site_gain[dy, dx]
     full_well = 12000.0 / max(deg.noise, 0.05)   # electrons at white
     read = 1.5e-4 * max(deg.noise, 0.05) ** 0.8 + 1e-4
     np.maximum(mosaic, 0, out=mosaic)
-    sd = mosaic * np.float32(1.0 / full_well)
-    sd += np.float32(read * read)
+    # Shot + read noise, in DN: variance = signal * dn / full_well + (read * dn)^2.
+    sd = mosaic * np.float32(dn / full_well)
+    sd += np.float32((read * dn) ** 2)
     np.sqrt(sd, out=sd)
     sd *= rng.standard_normal((h, w), dtype=np.float32)
     mosaic += sd
     del sd
-    mosaic *= np.float32(WHITE_LEVEL - BLACK_LEVEL)
     mosaic += np.float32(BLACK_LEVEL + 0.5)  # + 0.5: truncation below rounds to nearest
     np.clip(mosaic, 0, WHITE_LEVEL, out=mosaic)
     raw = mosaic.astype(np.uint16)
@@ -126,7 +198,7 @@ def isp(raw: np.ndarray, wb_bgr, deg) -> np.ndarray:
     """
     import cv2
 
-    bgr16 = cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR)  # RGGB sensor
+    bgr16 = cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR_EA)  # RGGB sensor, edge-aware
     wb = np.asarray(wb_bgr, dtype=np.float64)
     v = (np.arange(WHITE_LEVEL + 1, dtype=np.float64) - BLACK_LEVEL) / (WHITE_LEVEL - BLACK_LEVEL)
     out = np.empty(bgr16.shape, np.uint8)
@@ -136,7 +208,41 @@ def isp(raw: np.ndarray, wb_bgr, deg) -> np.ndarray:
     if deg.sharpen > 0:
         blur = cv2.GaussianBlur(out, (0, 0), 1.2)
         out = cv2.addWeighted(out, 1.0 + deg.sharpen, blur, -deg.sharpen, 0.0)
+    if deg.phone > 0:
+        out = phone_look(out, deg.phone)
     return out
+
+
+def phone_look(img: np.ndarray, strength: float) -> np.ndarray:
+    """A hand-held phone's processing on a uint8 BGR image: chroma smoothing, luma noise
+    reduction by coring (small local differences flattened: the waxy look that smears fine
+    texture and faint sand), then strong sharpening that rings around edges and grains.
+    """
+    import cv2
+
+    p = float(np.clip(strength, 0.0, 1.0))
+    h, w = img.shape[:2]
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    Y, Cr, Cb = cv2.split(ycc)
+    f = 4
+    for c in (Cr, Cb):
+        small = cv2.resize(c, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
+        c[:] = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+    base = cv2.GaussianBlur(Y, (0, 0), 0.8 + 0.8 * p)
+    diff = cv2.subtract(Y, base, dtype=cv2.CV_16S)
+    thr = 2.0 + 6.0 * p
+    d = np.arange(-255, 256, dtype=np.float32)
+    cored = np.sign(d) * np.maximum(np.abs(d) - thr, 0.0) * (1.0 + thr / 64.0)
+    lut = np.clip(np.rint(cored), -255, 255).astype(np.int16)
+    Y2 = cv2.add(base, lut[diff + 255], dtype=cv2.CV_16S)
+    # The unsharp mask's wide blur at half resolution (it only has to be smooth).
+    half = cv2.resize(Y2.astype(np.float32), ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
+    half = cv2.GaussianBlur(half, (0, 0), 0.5 * (1.4 + 1.2 * p))
+    blur = cv2.resize(half, (half.shape[1] * 2, half.shape[0] * 2), interpolation=cv2.INTER_LINEAR)[:h, :w]
+    amount = 0.8 + 1.2 * p
+    Ys = cv2.addWeighted(Y2.astype(np.float32), 1.0 + amount, blur, -amount, 0.0)
+    ycc = cv2.merge([np.clip(Ys, 0, 255).astype(np.uint8), Cr, Cb])
+    return cv2.cvtColor(ycc, cv2.COLOR_YCrCb2BGR)
 
 
 def white_balance(neutral_rgb, deg, rng) -> np.ndarray:

@@ -12,7 +12,7 @@ from .. import _atomic, formats, physics
 from . import photometry as ph
 from . import sand as sandmod
 from . import textures as tx
-from .camera import RayGrid, View, make_view
+from .camera import RayGrid, View, make_view, remap_points
 
 TRUTH_VERSION = 1
 FORMATS = ("jpg", "png", "tiff", "dng")
@@ -72,110 +72,136 @@ def render(scene, seed: int = 0) -> Rendered:
     ext = tx.rig_half_extent_mm(scene)
     view = make_view(cam, scene.pose, ext)
     grid = RayGrid(view)
-    X, Y, valid = grid.plane_maps(0.0)
-    all_valid = bool(valid.all())
     times["geometry"] = _clock() - t0
 
     # ------------------------------------------------------------- albedo
     J0 = view.jacobian(np.zeros((1, 2)))[0]
     ppm_img = math.sqrt(abs(np.linalg.det(J0)))  # image px per plate mm at the centre
+    # The table and everything on it is sampled at half resolution and upsampled: its texture
+    # holds fewer texels than the image has pixels, and the measured edges (rim, tags, sand)
+    # are all drawn at full resolution afterwards.
+    X2, Y2, valid2 = grid.maps(0.0, 2)
+    all_valid = bool(valid2.all())
     lim = 4.0 * ext
-    Xs, Ys = X[::8, ::8], Y[::8, ::8]
-    vs = valid[::8, ::8]
+    vs = valid2[::4, ::4]
     if vs.any():
-        xs, ys = Xs[vs], Ys[vs]
+        xs, ys = X2[::4, ::4][vs], Y2[::4, ::4][vs]
         bounds = (max(float(xs.min()), -lim) - 20, max(float(ys.min()), -lim) - 20,
                   min(float(xs.max()), lim) + 20, min(float(ys.max()), lim) + 20)
     else:
         bounds = (-ext, -ext, ext, ext)
     span = max(bounds[2] - bounds[0], bounds[3] - bounds[1])
-    ppm_bg = min(ppm_img, 2048.0 / span)
+    # Texels no finer than the half-resolution pixels, and at most ~1.2 M of them.
+    ppm_bg = min(0.5 * ppm_img, 2048.0 / span,
+                 math.sqrt(1.2e6 / max((bounds[2] - bounds[0]) * (bounds[3] - bounds[1]), 1.0)))
     bg = tx.background_texture(scene, r_bg, bounds, ppm_bg)
-    alb = bg.sample(X, Y)
-    # Far, foreshortened table: blend toward a 4x prefiltered copy where one pixel covers many
-    # texels (a two-level mipmap), or fine wood grain and mat grids alias into moire fans.
-    texels_per_px = _footprint(grid, 0.0, (0, 0, w, h), longest=True) * ppm_bg
-    if float(texels_per_px.max()) > 1.5:
-        import cv2
-
-        coarse = tx.Texture(cv2.resize(bg.image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA),
-                            bg.x0, bg.y0, bg.px_per_mm * 0.25)
-        wgt = np.clip((texels_per_px - 1.5) / 2.5, 0.0, 1.0)
-        alb += wgt[..., None] * (coarse.sample(X, Y) - alb)
-        del coarse, wgt
-    del texels_per_px
+    # Mipmapped (trilinear) where one pixel covers several texels: the far, foreshortened table
+    # would otherwise alias fine wood grain and mat grids into moire fans.
+    w2, h2 = X2.shape[1], X2.shape[0]
+    lod = np.log2(np.maximum(_footprint(grid, 0.0, (0, 0, w2, h2), longest=True, scale=2) * ppm_bg, 1e-6))
+    alb2 = tx.MipMap(bg).sample(X2, Y2, lod)
+    del lod
     if not all_valid:
-        alb[~valid] = np.float32([0.2, 0.2, 0.2])  # beyond the horizon: a grey wall
-    del bg
+        alb2[~valid2] = np.float32([0.2, 0.2, 0.2])  # beyond the horizon: a grey wall
+    del X2, Y2, valid2, bg
+    alb = _upsample(alb2, 2, (w, h))
+    del alb2
     times["background"] = _clock() - t0
+
+    # ------------------------------------------------------------- sand (plate frame)
+    grains = sandmod.sample_grains(scene, r_sand)
     # The plate: only inside the image box of its rim.
-    pb = _image_box(view, _outline_mm(scene, 1.02), (w, h), pad=4)
-    cov_plate = np.zeros((h, w), np.float32)
+    rw = tx.ring_width_mm(scene)
+    pb = _image_box(view, _outline_mm(scene, 1.02 + rw / a), (w, h), pad=4)
+    cov_plate = None
     if pb is not None:
         x0, y0, x1, y1 = pb
         sl = (slice(y0, y1), slice(x0, x1))
-        Xb, Yb = X[sl], Y[sl]
+        Xb, Yb, vb = grid.maps(0.0, 1, box=pb)
         # Footprint (mm per px) sets the rim's antialiasing width: a box filter across the edge.
         mmpp = _footprint(grid, 0.0, pb)
-        plate = tx.plate_texture(scene, r_plate, min(1.5 * ppm_img, 2048 / (2.1 * a)))
+        if rw > 0:
+            tx.draw_ring(alb[sl], Xb, Yb, mmpp, scene, r_misc)
+        # Texels about as fine as the pixels; smooth surfaces (paint, rubber, coated heads)
+        # hold no detail finer than ~2 px, so their texture is coarser (the sensor adds grain).
+        kind = tx.PLATE_ALBEDO[scene.plate_look][2]
+        fine = kind in ("brushed", "wood") or scene.look.wear > 0
+        plate = tx.plate_texture(scene, r_plate, min((1.0 if fine else 0.6) * ppm_img, 2048 / (2.1 * a)))
         P = plate.sample(Xb, Yb)
+        del plate
         if scene.is_square:
             sdf = a - np.maximum(np.abs(Xb), np.abs(Yb))
         else:
             sdf = a - np.sqrt(Xb * Xb + Yb * Yb)
         cb = np.clip(sdf / mmpp + 0.5, 0.0, 1.0)
+        del sdf
         if not all_valid:
-            cb[~valid[sl]] = 0
-        cov_plate[sl] = cb
+            cb[~vb] = 0
+        cov_plate = cb
         blk = alb[sl]
         blk += cb[..., None] * (P - blk)
-        del P, sdf
-        if scene.model == "centre-held-plate":
+        del P
+        if grains.band is not None:
+            _draw_band(blk, Xb, Yb, cb, grains, scene)
+        if sandmod.has_bolt(scene):
             _draw_bolt(blk, Xb, Yb, mmpp, sandmod._bolt_radius_mm(scene), r_misc)
+        del Xb, Yb, vb, mmpp
     times["surfaces"] = _clock() - t0
 
     tags_truth = _draw_markers(alb, scene, view, grid)
     times["markers"] = _clock() - t0
 
-    # ------------------------------------------------------------- sand
-    grains = sandmod.sample_grains(scene, r_sand)
+    # ------------------------------------------------------------- sand (image)
     la = math.radians(scene.degrade.light_angle_deg)
     ldir = _light_dir_image(view, la)
-    light_plate = scene.plate_look in ("drum-white", "brushed-aluminium", "grey-steel", "brass", "drum-clear")
+    light_plate = scene.plate_look in tx.LIGHT_PLATES
+    hard = float(scene.degrade.hard_light)
     box, cov, colw, shd = sandmod.splat(view, grains, (h, w), r_splat, light_dir=ldir,
-                                        shadow=0.35 if light_plate else 0.1)
-    sand_alpha = np.zeros((h, w), np.float32)
+                                        shadow=(0.35 if light_plate else 0.1) + 0.45 * hard,
+                                        shadow_len=0.8 + 2.5 * hard, shading=0.35 + 0.5 * hard)
+    sand_box, sand_alpha = None, None
     if cov.size:
         bx0, by0, bx1, by1 = box
+        sand_box = box
         blk = alb[by0:by1, bx0:bx1]
-        alpha = np.minimum(cov, 1.0)
-        sand_alpha[by0:by1, bx0:bx1] = alpha
-        blk *= (1.0 - np.minimum(shd, 0.6))[..., None]
-        gcol = colw / np.maximum(cov, 1e-6)[..., None]
-        blk += alpha[..., None] * (gcol - blk)
-        del colw, gcol, shd, cov
+        sand_alpha = np.minimum(cov, 1.0)
+        # Only the touched pixels (grains are sparse on most plates).
+        ys, xs = np.nonzero((cov > 1e-5) | (shd > 1e-5))
+        px = blk[ys, xs]
+        c = cov[ys, xs]
+        px *= (1.0 - np.minimum(shd[ys, xs], 0.6))[:, None]
+        px += sand_alpha[ys, xs, None] * (colw[ys, xs] / np.maximum(c, 1e-6)[:, None] - px)
+        blk[ys, xs] = px
+        del colw, shd, cov, px, c, ys, xs
     times["sand"] = _clock() - t0
 
     # ------------------------------------------------------------- light
     deg = scene.degrade
     light = ph.illuminant(r_light)
     # Irradiance, vignetting and glare are smooth: computed at 1/4 resolution and upsampled.
-    irr = _irradiance(scene, Xs4 := X[1::4, 1::4], Ys4 := Y[1::4, 1::4], ext, r_light)
+    X4, Y4, _ = grid.maps(0.0, 4)
+    irr = _irradiance(scene, X4, Y4, ext, r_light)
     if deg.vignetting > 0:
         irr *= ph.vignette(irr.shape, deg.vignetting, scale=4.0, full_size=(w, h))
-    irr = _upsample4(irr, (w, h))
-    lin = alb
-    lin *= irr[..., None]
-    del irr
-    spec = _specular(scene, Xs4, Ys4, r_light)
-    if spec is not None:
-        spec = _upsample4(spec, (w, h)) * cov_plate * (1.0 - 0.8 * sand_alpha)
-        lin += spec[..., None]
-    del spec, X, Y, Xs4, Ys4, cov_plate, sand_alpha
-    lin = ph.apply_psf(lin, deg)
+    irr = _upsample(irr, 4, (w, h))
+    spec = _specular(scene, X4, Y4, r_light)
+    del X4, Y4
+    if spec is not None and cov_plate is not None:
+        # Added to the albedo as spec / irradiance, so that (albedo * irradiance) gets exactly
+        # the highlight, before the lens blurs both.
+        x0, y0, x1, y1 = pb
+        sp = _upsample(spec, 4, (w, h))[y0:y1, x0:x1] * cov_plate
+        if sand_box is not None:
+            _mul_overlap(sp, pb, 1.0 - 0.8 * sand_alpha, sand_box)
+        sp /= irr[y0:y1, x0:x1]
+        alb[y0:y1, x0:x1] += sp[..., None]
+        del sp
+    del spec, cov_plate, sand_alpha
     times["light"] = _clock() - t0
-    raw, neutral = ph.sensor(lin, deg, r_noise, light)
-    del lin
+    # The PSF acts on albedo (at the Bayer sites only); the irradiance is smooth on its scale,
+    # so it multiplies after.
+    raw, neutral = ph.sensor(alb, deg, r_noise, light, irradiance=irr, psf=True)
+    del alb, irr
     wb = ph.white_balance(neutral, deg, r_isp)
     image = ph.isp(raw, wb, deg)
     jpeg = ph.encode_jpeg(image, deg.jpeg_quality)
@@ -188,12 +214,52 @@ def render(scene, seed: int = 0) -> Rendered:
     return Rendered(image, jpeg, raw, wb, neutral, truth, scene, int(seed), rig, cam, times)
 
 
-def _upsample4(f, size):
-    """A field sampled at pixels (4i + 1.5, 4j + 1.5) -> full resolution (bilinear)."""
+def _draw_band(blk, X, Y, cb, grains, scene):
+    """Continuous sand (Grains.band) over the plate block, shaded toward the light (in place)."""
+    import cv2
+
+    from .scene import SAND_COLOURS
+
+    band = grains.band
+    G = band.shape[0]
+    L = grains.band_extent_mm
+    la = math.radians(scene.degrade.light_angle_deg)
+    # Relief: the band's slope toward the light brightens it, away from it darkens (a low
+    # lamp makes this strong).
+    gy, gx = np.gradient(band)
+    e = gx * math.cos(la) + gy * math.sin(la)
+    shade = np.clip(1.0 + (0.3 + 1.5 * float(scene.degrade.hard_light)) * e * 4.0, 0.5, 1.5)
+    tex = np.dstack([band, shade.astype(np.float32)])
+    k = G / (2.0 * L)
+    mx = ((X + L) * k - 0.5).astype(np.float32)
+    my = ((Y + L) * k - 0.5).astype(np.float32)
+    s = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 1))
+    cov = s[..., 0] * cb
+    ys, xs = np.nonzero(cov > 1e-4)
+    if not len(ys):
+        return
+    col = np.asarray(SAND_COLOURS[scene.sand.colour], np.float32)
+    px = blk[ys, xs]
+    c = cov[ys, xs, None]
+    px += c * (col[None] * s[ys, xs, 1:2] * (0.9 + 0.2 * c) - px)
+    blk[ys, xs] = px
+
+
+def _mul_overlap(dst, dst_box, src, src_box):
+    """dst *= src where the two pixel boxes (x0, y0, x1, y1) overlap (in place)."""
+    x0, y0 = max(dst_box[0], src_box[0]), max(dst_box[1], src_box[1])
+    x1, y1 = min(dst_box[2], src_box[2]), min(dst_box[3], src_box[3])
+    if x1 > x0 and y1 > y0:
+        dst[y0 - dst_box[1]:y1 - dst_box[1], x0 - dst_box[0]:x1 - dst_box[0]] *= \
+            src[y0 - src_box[1]:y1 - src_box[1], x0 - src_box[0]:x1 - src_box[0]]
+
+
+def _upsample(f, scale: int, size):
+    """A field at the pixel centres of the image reduced ``scale`` times -> full size (bilinear)."""
     import cv2
 
     w, h = size
-    big = cv2.resize(f, (f.shape[1] * 4, f.shape[0] * 4), interpolation=cv2.INTER_LINEAR)
+    big = cv2.resize(f, (f.shape[1] * scale, f.shape[0] * scale), interpolation=cv2.INTER_LINEAR)
     if big.shape[0] < h or big.shape[1] < w:
         big = cv2.copyMakeBorder(big, 0, max(0, h - big.shape[0]), 0, max(0, w - big.shape[1]),
                                  cv2.BORDER_REPLICATE)
@@ -223,9 +289,10 @@ def _image_box(view, pts_mm, size, pad=2, z_mm=0.0):
     return x0, y0, x1, y1
 
 
-def _footprint(grid: RayGrid, z_mm: float, box, longest: bool = False) -> np.ndarray:
+def _footprint(grid: RayGrid, z_mm: float, box, longest: bool = False, scale: int = 1) -> np.ndarray:
     """mm per px over a pixel box, from the coarse grid: the geometric mean of the pixel's
     footprint axes (sqrt |det J|; the rim's antialiasing width), or its longest axis (mipmap).
+    With ``scale``, box and pixels are those of the image reduced ``scale`` times.
     """
     nodes = grid.nodes.astype(np.float64)
     Xc, Yc, ok = grid.intersect(nodes[..., 0], nodes[..., 1], z_mm)
@@ -241,7 +308,7 @@ def _footprint(grid: RayGrid, z_mm: float, box, longest: bool = False) -> np.nda
     good = ok & np.isfinite(f)
     f = np.where(good, f, f[good].max() if good.any() else 1.0).astype(np.float32)
     x0, y0, x1, y1 = box
-    return np.maximum(grid._upsampled(f, x0, y0, x1 - x0, y1 - y0), 1e-4)
+    return np.maximum(grid._upsampled(f * np.float32(scale), x0, y0, x1 - x0, y1 - y0, scale), 1e-4)
 
 
 def _draw_bolt(alb, X, Y, mmpp, rb, rng):
@@ -360,7 +427,11 @@ def _px_per_mm(view: View, xy, z) -> float:
 
 
 def _composite_planar(alb, tex, x0, y0, wmm, hmm, z, view: View, grid: RayGrid):
-    """Paint a planar texture covering [x0, x0+wmm] x [y0, y0+hmm] on plane z into alb (4x SS)."""
+    """Paint a planar texture covering [x0, x0+wmm] x [y0, y0+hmm] on plane z into alb.
+
+    Antialiased as a 4 x 4 supersampling would, but only the pixels whose footprint meets a
+    texture edge (or the card's border) are supersampled: elsewhere one sample is exact.
+    """
     import cv2
 
     h, w = alb.shape[:2]
@@ -378,24 +449,53 @@ def _composite_planar(alb, tex, x0, y0, wmm, hmm, z, view: View, grid: RayGrid):
         return
     ss = _SS_TAG
     bw, bh = bx1 - bx0, by1 - by0
-    sx = bx0 + (np.arange(bw * ss, dtype=np.float32) + 0.5) / ss - 0.5
-    sy = by0 + (np.arange(bh * ss, dtype=np.float32) + 0.5) / ss - 0.5
-    PX, PY = np.meshgrid(sx, sy)
-    xn, yn, ok = grid.at(PX, PY)
-    Xs, Ys = grid.plane_points(xn, yn, z)  # the block lies in front of the camera (checked above)
     th, tw = tex.shape[:2]
-    mx = ((Xs - x0) * (tw / wmm) - 0.5).astype(np.float32)
-    my = ((Ys - y0) * (th / hmm) - 0.5).astype(np.float32)
-    # Alpha with an exact, antialiased card edge: a texture pixel row of zeros outside (constant
-    # border) would shift the edge by half a texel, so the card's coverage is computed directly.
+    kx, ky = tw / wmm, th / hmm
+
+    def tex_coords(xn, yn):
+        Xs, Ys = grid.plane_points(xn, yn, z)  # the block lies in front of the camera (checked above)
+        return ((Xs - x0) * kx - 0.5).astype(np.float32), ((Ys - y0) * ky - 0.5).astype(np.float32)
+
+    def card(mx, my, ok):
+        # Alpha with an exact card edge: a texture pixel row of zeros outside (constant border)
+        # would shift the edge by half a texel, so the card's coverage is computed directly.
+        return ((mx >= -0.5) & (mx <= tw - 0.5) & (my >= -0.5) & (my <= th - 0.5) & ok).astype(np.float32)
+
+    xn, yn, ok = grid.full(bx0, by0, bw, bh)
+    mx, my = tex_coords(xn, yn)
+    del xn, yn
     samp = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    inside = ((mx >= -0.5) & (mx <= tw - 0.5) & (my >= -0.5) & (my <= th - 0.5) & ok).astype(np.float32)
-    samp *= inside[..., None]
-    small = cv2.resize(np.dstack([samp, inside]), (bw, bh), interpolation=cv2.INTER_AREA)
+    inside = card(mx, my, ok)
+    # Footprint of a pixel in texels (half-extent, plus the bilinear tap and a margin).
+    gx = np.abs(np.diff(mx, axis=1)).max(initial=0) + np.abs(np.diff(mx, axis=0)).max(initial=0)
+    gy = np.abs(np.diff(my, axis=1)).max(initial=0) + np.abs(np.diff(my, axis=0)).max(initial=0)
+    reach = 0.5 * max(gx, gy) + 1.5
+    g = tex if tex.ndim == 2 else tex.sum(axis=2)
+    k3 = np.ones((3, 3), np.uint8)
+    flat = (cv2.dilate(g, k3) - cv2.erode(g, k3)) <= 1e-6
+    dist = cv2.distanceTransform(flat.astype(np.uint8), cv2.DIST_L2, 5)
+    d_px = remap_points(dist, mx, my, cv2.INTER_NEAREST, cv2.BORDER_REPLICATE).reshape(bh, bw)
+    d_card = np.minimum(np.minimum(mx + 0.5, tw - 0.5 - mx), np.minimum(my + 0.5, th - 0.5 - my))
+    need = (d_px <= reach) | (np.abs(d_card) <= reach) | ~ok
+    ys, xs = np.nonzero(need)
+    if len(ys):
+        o = (np.arange(ss, dtype=np.float32) + 0.5) / ss - 0.5
+        ox, oy = np.meshgrid(o, o)
+        PX = (bx0 + xs)[:, None].astype(np.float32) + ox.ravel()[None]
+        PY = (by0 + ys)[:, None].astype(np.float32) + oy.ravel()[None]
+        xn_s, yn_s, ok_s = grid.at(PX, PY)
+        mxs, mys = tex_coords(xn_s, yn_s)
+        ins = card(mxs, mys, ok_s).reshape(-1)
+        sv = remap_points(tex, mxs, mys).reshape(len(ys), ss * ss, -1)
+        ins = ins.reshape(len(ys), ss * ss, 1)
+        samp[ys, xs] = (sv * ins).mean(axis=1).reshape(samp[ys, xs].shape)
+        inside[ys, xs] = ins.mean(axis=(1, 2))
     blk = alb[by0:by1, bx0:bx1]
-    a = small[..., 3:4]
+    a = inside[..., None]
+    if samp.ndim == 2:
+        samp = samp[..., None]
     blk *= (1.0 - a)
-    blk += small[..., :3]
+    blk += samp * a if not len(ys) else np.where(need[..., None], samp, samp * a)
 
 
 # ----------------------------------------------------------------------------------- truth
@@ -469,7 +569,7 @@ def make_truth(scene, seed, view: View, tags_truth, grains, ppm_img) -> dict:
         "tags_visible": sum(1 for v in tags_truth["tags"].values() if v["visible"]),
         "board": tags_truth["board"],
         "grains": {"total": int(len(grains)), "line": int(kinds[0]), "clump": int(kinds[1]),
-                   "stray": int(kinds[2]), "spill": int(kinds[3]),
+                   "stray": int(kinds[2]), "spill": int(kinds[3]), "in_bands": int(grains.band_grains),
                    "mean_size_px": float(2 * np.mean(grains.axes_mm[:, 0]) * ppm_img) if len(grains) else 0.0},
         "scene": scene.to_dict(),
     }

@@ -27,6 +27,9 @@ class Grains:
     angle_rad: np.ndarray
     colour: np.ndarray
     kind: np.ndarray  # 0 line, 1 clump, 2 stray, 3 spill, 4 haze
+    band: np.ndarray | None = None   # continuous sand: covered area fraction on the density grid
+    band_extent_mm: float = 0.0      # the grid spans [-L, L]^2 (cell centres as density_grid)
+    band_grains: int = 0             # grains the band stands for (not in xy_mm)
 
     def __len__(self) -> int:
         return len(self.xy_mm)
@@ -148,10 +151,15 @@ def density_grid(scene, rng):
     dens *= inside
     # Grains cannot rest beyond a free edge or on a bolt; a clamped rim keeps them on the plate.
     dens *= np.clip(edge_d / 0.004, 0, 1)
-    if scene.model == "centre-held-plate":
+    if has_bolt(scene):
         bolt = _bolt_radius_mm(scene) / a
         dens *= np.clip((np.hypot(X, Y) - bolt) / 0.01, 0, 1)
     return dens, L, inside
+
+
+def has_bolt(scene) -> bool:
+    """A bolt at the plate centre: centre-held plates (and square plates that show one)."""
+    return scene.model == "centre-held-plate" or bool(scene.look.centre_bolt)
 
 
 def _bolt_radius_mm(scene) -> float:
@@ -174,6 +182,10 @@ def sample_grains(scene, rng) -> Grains:
     n_spill = int(round(N * s.spill_fraction))
     n_clump_grains = int(round((N - n_stray - n_spill) * s.clump_fraction))
     n_line = max(0, N - n_stray - n_spill - n_clump_grains)
+    # Fine dense sand reads as a continuous band: that share of the line grains becomes an
+    # area-coverage field with the same density (the grains' total area is kept).
+    n_band = int(round(n_line * float(s.continuous)))
+    n_line -= n_band
     p = dens.ravel()
     tot = p.sum()
     cellmm = 2 * L / G
@@ -216,7 +228,7 @@ def sample_grains(scene, rng) -> Grains:
         on = np.all(np.abs(xy) < a, axis=1)
     else:
         on = np.hypot(xy[:, 0], xy[:, 1]) < a
-        if scene.model == "centre-held-plate":
+        if has_bolt(scene):
             on &= np.hypot(xy[:, 0], xy[:, 1]) > _bolt_radius_mm(scene)
     keep = on | (kind == 3)
     xy, kind = xy[keep], kind[keep]
@@ -233,8 +245,18 @@ def sample_grains(scene, rng) -> Grains:
     # A few grains of other minerals (real sand is never one colour): dark, brown, rust.
     odd = rng.random(n) < 0.03
     palette = np.array([[0.04, 0.04, 0.045], [0.06, 0.12, 0.2], [0.05, 0.08, 0.25], [0.3, 0.35, 0.4]])
+    if s.colour in ("black", "pepper", "coffee"):  # dark sands: the odd grains are light ones
+        palette = np.array([[0.5, 0.5, 0.5], [0.3, 0.4, 0.5], [0.15, 0.2, 0.25], [0.6, 0.6, 0.6]])
     col[odd] = palette[rng.integers(0, len(palette), odd.sum())] * rng.uniform(0.6, 1.4, (odd.sum(), 1))
-    return Grains(xy, axes, ang, col, kind)
+    band = None
+    if n_band > 0 and tot > 0:
+        # Mean grain area (mm^2) x grains per cell / cell area = covered fraction (before overlap).
+        mean_area = np.pi * (0.5 * s.grain_mm) ** 2 * math.exp(2 * s.grain_size_spread ** 2) * 0.775
+        frac = (n_band * mean_area / (cellmm * cellmm)) * (dens / tot)
+        # Grain-scale mottling: a dense band is never a flat paint stroke.
+        frac *= np.exp(0.45 * smooth_noise(rng, (G, G), 0.6) - 0.5 * 0.45 ** 2)
+        band = (1.0 - np.exp(-frac)).astype(np.float32)
+    return Grains(xy, axes, ang, col, kind, band, float(L), int(n_band if band is not None else 0))
 
 
 def _outer_radius_mm(scene) -> float:
@@ -245,13 +267,62 @@ def _outer_radius_mm(scene) -> float:
 
 # ------------------------------------------------------------------------------- splatting
 
-def splat(view, grains: Grains, shape, rng, *, light_dir=(0.6, -0.8), shadow: float = 0.0):
+class _Scatter:
+    """Sums weights into n pixels (np.bincount), batching many small adds into few big ones."""
+
+    def __init__(self, n: int, channels: int, batch: int = 8_000_000):
+        self.n, self.batch = n, batch
+        self.out = [np.zeros(n) for _ in range(channels)]
+        self.idx, self.w, self.count = [], [[] for _ in range(channels)], 0
+
+    def add(self, idx, *weights):
+        self.idx.append(idx)
+        for lst, wgt in zip(self.w, weights):
+            lst.append(wgt)
+        self.count += len(idx)
+        if self.count >= self.batch:
+            self._flush()
+
+    def _flush(self):
+        if not self.idx:
+            return
+        idx = np.concatenate(self.idx)
+        for o, lst in zip(self.out, self.w):
+            o += np.bincount(idx, np.concatenate(lst), minlength=self.n)
+            lst.clear()
+        self.idx, self.count = [], 0
+
+    def result(self):
+        self._flush()
+        return self.out
+
+
+def _jacobian_field(view, xy):
+    """d(pixel)/d(plate mm) at plate points, interpolated from a 33 x 33 grid over their extent.
+
+    The projection is smooth on the scale of a grain, so this matches per-point differences
+    to ~1e-4 relative at a hundredth of the cost.
+    """
+    from scipy.interpolate import RegularGridInterpolator
+
+    lo, hi = xy.min(0) - 1.0, xy.max(0) + 1.0
+    gx, gy = np.linspace(lo[0], hi[0], 33), np.linspace(lo[1], hi[1], 33)
+    GX, GY = np.meshgrid(gx, gy, indexing="ij")
+    J = view.jacobian(np.column_stack([GX.ravel(), GY.ravel()])).reshape(33, 33, 4)
+    f = RegularGridInterpolator((gx, gy), J, method="linear")
+    return f(xy).reshape(-1, 2, 2)
+
+
+def splat(view, grains: Grains, shape, rng, *, light_dir=(0.6, -0.8), shadow: float = 0.0,
+          shadow_len: float = 0.8, shading: float = 0.35):
     """Rasterise grains: returns (box, coverage, colour*coverage, shadow), float32 arrays over box.
 
     box = (x0, y0, x1, y1), the pixel block holding every grain (image of ``shape`` (h, w)).
     Each grain is an ellipse in the plate plane mapped to the image with the local Jacobian of
     the projection (so tilt foreshortens it), drawn with a soft edge (antialiased, its integral
-    equal to the grain's area in px^2) and a little shading toward the light.
+    equal to the grain's area in px^2) and shaded toward the light (``shading``: brightness
+    change across the grain). Its shadow (strength ``shadow``) falls ``shadow_len`` grain radii
+    away from the light (a low lamp throws long shadows).
     """
     h, w = shape
     empty = (0, 0, 0, 0), np.zeros((0, 0), np.float32), np.zeros((0, 0, 3), np.float32), \
@@ -260,66 +331,102 @@ def splat(view, grains: Grains, shape, rng, *, light_dir=(0.6, -0.8), shadow: fl
         return empty
     xy = grains.xy_mm
     front = view.depth(xy) > 1.0
-    J = view.jacobian(xy)
     p = view.project(xy)
-    ca, sa = np.cos(grains.angle_rad), np.sin(grains.angle_rad)
-    M = np.empty((len(xy), 2, 2))
-    M[:, 0, 0], M[:, 0, 1] = ca * grains.axes_mm[:, 0], -sa * grains.axes_mm[:, 1]
-    M[:, 1, 0], M[:, 1, 1] = sa * grains.axes_mm[:, 0], ca * grains.axes_mm[:, 1]
-    JM = J @ M
-    S = JM @ JM.transpose(0, 2, 1)  # image-space covariance of the ellipse (px^2)
-    area = np.pi * np.abs(np.linalg.det(JM))
-    S_eff = S + 0.3 ** 2 * np.eye(2)  # antialiasing
     ok = front & np.all(np.isfinite(p), axis=1) & (p[:, 0] > -8) & (p[:, 0] < w + 7) & \
         (p[:, 1] > -8) & (p[:, 1] < h + 7)
     if not ok.any():
         return empty
+    sel_ok = np.nonzero(ok)[0]
+    p = p[sel_ok]
+    J = _jacobian_field(view, xy[sel_ok])
+    ang = grains.angle_rad[sel_ok]
+    ax = grains.axes_mm[sel_ok]
+    colour = grains.colour[sel_ok].astype(np.float32)
+    ca, sa = np.cos(ang), np.sin(ang)
+    M = np.empty((len(p), 2, 2))
+    M[:, 0, 0], M[:, 0, 1] = ca * ax[:, 0], -sa * ax[:, 1]
+    M[:, 1, 0], M[:, 1, 1] = sa * ax[:, 0], ca * ax[:, 1]
+    JM = J @ M
+    S = JM @ JM.transpose(0, 2, 1)  # image-space covariance of the ellipse (px^2)
+    area = np.pi * np.abs(np.linalg.det(JM))
+    S_eff = S + 0.3 ** 2 * np.eye(2)  # antialiasing
     rad = np.sqrt(np.linalg.eigvalsh(S_eff)[:, 1])
-    bx0 = int(max(0, np.floor(p[ok, 0].min()) - 16))
-    by0 = int(max(0, np.floor(p[ok, 1].min()) - 16))
-    bx1 = int(min(w, np.ceil(p[ok, 0].max()) + 17))
-    by1 = int(min(h, np.ceil(p[ok, 1].max()) + 17))
+    lx, ly = light_dir
+    r_all = np.sqrt(S_eff[:, 0, 0] + S_eff[:, 1, 1])
+    # Shadow offsets (integer px) per grain, capped so the box margin holds them.
+    max_off = 24
+    sxo = np.clip(np.floor(-lx * r_all * shadow_len + 0.5), -max_off, max_off).astype(np.int64)
+    syo = np.clip(np.floor(-ly * r_all * shadow_len + 0.5), -max_off, max_off).astype(np.int64)
+    margin = 16 + (max_off if shadow > 0 else 0)
+    bx0 = int(max(0, np.floor(p[:, 0].min()) - margin))
+    by0 = int(max(0, np.floor(p[:, 1].min()) - margin))
+    bx1 = int(min(w, np.ceil(p[:, 0].max()) + margin + 1))
+    by1 = int(min(h, np.ceil(p[:, 1].max()) + margin + 1))
     bw, bh = bx1 - bx0, by1 - by0
     n_px = bw * bh
-    cov = np.zeros(n_px, np.float64)
-    col = np.zeros((3, n_px), np.float64)
-    shd = np.zeros(n_px, np.float64)
-    lx, ly = light_dir
-    Si_all = np.linalg.inv(S_eff)
+    acc, sacc = _Scatter(n_px, 4), _Scatter(n_px, 1)
+    cx_all = np.floor(p[:, 0] + 0.5).astype(np.int64)
+    cy_all = np.floor(p[:, 1] + 0.5).astype(np.int64)
+    # Scatter in raster order: np.bincount is twice as fast with local memory access.
+    order = np.argsort(cy_all * bw + cx_all, kind="stable")
+    cx_all, cy_all, p = cx_all[order], cy_all[order], p[order]
+    rad, r_all, sxo, syo, area = rad[order], r_all[order], sxo[order], syo[order], area[order]
+    S_eff, colour = S_eff[order], colour[order]
+    Si_all = np.linalg.inv(S_eff).astype(np.float32)
+    fx_all = (cx_all - p[:, 0]).astype(np.float32)  # stamp centre - grain centre (px)
+    fy_all = (cy_all - p[:, 1]).astype(np.float32)
     for lo, hi, k in ((0, 0.9, 2), (0.9, 1.8, 3), (1.8, 3.2, 5), (3.2, 6.0, 8), (6.0, 1e9, 14)):
-        sel = np.nonzero(ok & (rad >= lo) & (rad < hi))[0]
+        sel = np.nonzero((rad >= lo) & (rad < hi))[0]
         if len(sel) == 0:
             continue
         offs = np.arange(-k, k + 1)
         ox, oy = np.meshgrid(offs, offs)
         ox, oy = ox.ravel(), oy.ravel()
-        for chunk in np.array_split(sel, len(sel) * len(ox) // 2_000_000 + 1):
-            cx = np.floor(p[chunk, 0] + 0.5).astype(np.int64)
-            cy = np.floor(p[chunk, 1] + 0.5).astype(np.int64)
-            px = cx[:, None] + ox[None]
-            py = cy[:, None] + oy[None]
-            vx = (px - p[chunk, 0][:, None]).astype(np.float32)
-            vy = (py - p[chunk, 1][:, None]).astype(np.float32)
-            Si = Si_all[chunk].astype(np.float32)
-            q = Si[:, 0, 0, None] * vx * vx + 2 * Si[:, 0, 1, None] * vx * vy + Si[:, 1, 1, None] * vy * vy
-            c = np.exp(-0.6931 * q * q)  # flat top, half coverage on the ellipse's edge
+        oxf, oyf = ox.astype(np.float32), oy.astype(np.float32)
+        ooff = oy * bw + ox
+        for chunk in np.array_split(sel, len(sel) * len(ox) // 1_000_000 + 1):
+            cx, cy = cx_all[chunk], cy_all[chunk]
+            vx = oxf[None] + fx_all[chunk, None]
+            vy = oyf[None] + fy_all[chunk, None]
+            Si = Si_all[chunk]
+            q = vx * (Si[:, 0, 0, None] * vx + 2 * Si[:, 0, 1, None] * vy)
+            q += Si[:, 1, 1, None] * (vy * vy)
+            q *= q
+            q *= np.float32(-0.6931)
+            c = np.exp(q, out=q)  # flat top, half coverage on the ellipse's edge
             tot = c.sum(1, keepdims=True) + 1e-12
             c *= np.minimum(1.0, area[chunk, None] / tot).astype(np.float32)
-            r_px = np.sqrt(S_eff[chunk, 0, 0] + S_eff[chunk, 1, 1]).astype(np.float32)[:, None]
-            shade = np.clip(1.0 + 0.35 * (vx * lx + vy * ly) / r_px, 0.3, 1.6)
-            cs = c * shade * rng.uniform(0.75, 1.0, size=c.shape).astype(np.float32)
-            inb = (px >= bx0) & (px < bx1) & (py >= by0) & (py < by1)
-            flat = ((py - by0) * bw + (px - bx0))[inb]
-            cov += np.bincount(flat, c[inb], minlength=n_px)
-            for ch in range(3):
-                col[ch] += np.bincount(flat, (cs * grains.colour[chunk, ch, None].astype(np.float32))[inb],
-                                       minlength=n_px)
+            r_px = r_all[chunk].astype(np.float32)[:, None]
+            shade = vx * np.float32(lx) + vy * np.float32(ly)
+            shade *= np.float32(shading) / r_px
+            shade += np.float32(1.0)
+            np.clip(shade, 0.3, 1.6, out=shade)
+            shade *= c
+            base = (cy - by0) * bw + (cx - bx0)
+            flat = base[:, None] + ooff[None]
+            inside = (cx.min() - k >= bx0 and cx.max() + k < bx1 and cy.min() - k >= by0 and cy.max() + k < by1)
+            if inside:
+                acc.add(flat.ravel(), c.ravel(), *((shade * colour[chunk, ch, None]).ravel() for ch in range(3)))
+            else:
+                px = cx[:, None] + ox[None]
+                py = cy[:, None] + oy[None]
+                inb = (px >= bx0) & (px < bx1) & (py >= by0) & (py < by1)
+                acc.add(flat[inb], c[inb], *((shade * colour[chunk, ch, None])[inb] for ch in range(3)))
             if shadow > 0:
-                sx = np.floor(-lx * r_px * 0.8 + 0.5).astype(np.int64)
-                sy = np.floor(-ly * r_px * 0.8 + 0.5).astype(np.int64)
-                qx, qy = px + sx, py + sy
-                inb2 = (qx >= bx0) & (qx < bx1) & (qy >= by0) & (qy < by1)
-                shd += np.bincount(((qy - by0) * bw + (qx - bx0))[inb2], c[inb2], minlength=n_px)
-    cov = cov.reshape(bh, bw).astype(np.float32)
-    colour = col.reshape(3, bh, bw).transpose(1, 2, 0).astype(np.float32)
-    return (bx0, by0, bx1, by1), cov, colour, (shadow * shd).reshape(bh, bw).astype(np.float32)
+                fs = flat + (syo[chunk] * bw + sxo[chunk])[:, None]
+                if inside and (cx + sxo[chunk]).min() - k >= bx0 and (cx + sxo[chunk]).max() + k < bx1 \
+                        and (cy + syo[chunk]).min() - k >= by0 and (cy + syo[chunk]).max() + k < by1:
+                    sacc.add(fs.ravel(), c.ravel())
+                else:
+                    qx = cx[:, None] + sxo[chunk, None] + ox[None]
+                    qy = cy[:, None] + syo[chunk, None] + oy[None]
+                    inb2 = (qx >= bx0) & (qx < bx1) & (qy >= by0) & (qy < by1)
+                    sacc.add(fs[inb2], c[inb2])
+    cov, *cols = acc.result()
+    colour_img = np.empty((bh, bw, 3), np.float32)
+    for ch in range(3):
+        colour_img[..., ch] = cols[ch].reshape(bh, bw)
+    del cols
+    shd = (np.float32(shadow) * sacc.result()[0].astype(np.float32)).reshape(bh, bw) if shadow > 0 \
+        else np.zeros((bh, bw), np.float32)
+    return (bx0, by0, bx1, by1), cov.reshape(bh, bw).astype(np.float32), colour_img, shd

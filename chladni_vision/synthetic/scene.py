@@ -15,14 +15,18 @@ from .. import formats
 
 # Plate surfaces (albedo in linear BGR, 0..1), chosen to cover what labs, teachers and makers use.
 PLATE_LOOKS = ("black-steel", "grey-steel", "brushed-aluminium", "brass", "black-rubber",
-               "drum-white", "drum-clear")
+               "drum-white", "drum-clear", "white-paint", "green-paint", "spruce")
+LIGHT_PLATES = ("drum-white", "brushed-aluminium", "grey-steel", "brass", "drum-clear", "white-paint",
+                "spruce")
 MEMBRANE_LOOKS = ("black-rubber", "drum-white", "drum-clear")
 TABLES = ("wood", "grey-bench", "dark-cloth", "white-paper", "green-mat")
 SAND_COLOURS = {  # linear BGR albedo
     "white": (0.80, 0.82, 0.83), "beige": (0.45, 0.62, 0.72), "salt": (0.86, 0.86, 0.86),
     "gold": (0.20, 0.50, 0.70), "red": (0.08, 0.10, 0.55), "blue": (0.55, 0.22, 0.05),
     "green": (0.12, 0.45, 0.10), "black": (0.03, 0.03, 0.035), "grey": (0.30, 0.30, 0.30),
+    "pepper": (0.035, 0.04, 0.05), "coffee": (0.025, 0.045, 0.08),
 }
+DARK_SANDS = ("black", "pepper", "coffee")
 PARTICLES = ("nodes", "antinodes")
 
 
@@ -56,7 +60,8 @@ class Sand:
     raggedness: strength of clumps and gaps (0 = smooth lines); clump_fraction: grains drawn in
     small clusters; stray_fraction: grains spread uniformly over the plate; settling: 1 = all
     moving sand reached the lines, lower leaves a haze where the amplitude is small;
-    spill_fraction: grains fallen beside the plate.
+    spill_fraction: grains fallen beside the plate; continuous: fraction of the line (or
+    powder) sand so fine and dense that it shows as a continuous band rather than grains.
     """
 
     particles: str = "nodes"
@@ -72,6 +77,7 @@ class Sand:
     grain_size_spread: float = 0.35
     colour: str = "white"
     colour_spread: float = 0.12
+    continuous: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -92,7 +98,12 @@ class Superposition:
 
 @dataclass(frozen=True)
 class Look:
-    """Surfaces and surroundings (names from PLATE_LOOKS, TABLES)."""
+    """Surfaces and surroundings (names from PLATE_LOOKS, TABLES).
+
+    wear: scratches, dust specks and smudges on the plate (0 = new, 1 = well used);
+    centre_bolt: a bolt at the centre of a plate that is not a centre-held one (e.g. a square
+    plate screwed to its driver; cosmetic: no sand on it).
+    """
 
     plate: str = "auto"            # "auto": black-rubber for membranes, black-steel for plates
     table: str = "wood"
@@ -100,6 +111,8 @@ class Look:
     ring_mm: float | None = None   # clamp-ring width (membranes; None = auto, 0 = none)
     bolt_mm: float | None = None   # centre-bolt head radius (centre-held plates; None = auto)
     frame: str = "white-card"      # what the tags are printed on: white-card, wood, black-board
+    wear: float = 0.0
+    centre_bolt: bool = False
 
 
 @dataclass(frozen=True)
@@ -111,7 +124,11 @@ class Degradations:
     illumination across the rig (plate frame, direction light_angle_deg); glare: peak of the
     specular highlight relative to white; streaks: number of specular streaks (tube lights);
     exposure: scene white -> fraction of the sensor's range; noise: sensor gain in ISO-like units
-    (1 = clean base ISO, 8 = dim light); jpeg_quality: 1..100.
+    (1 = clean base ISO, 8 = dim light); jpeg_quality: 1..100;
+    hard_light: 0 = soft light, 1 = one low lamp (from light_angle_deg): long dark grain
+    shadows, strong grain and ring shading, hard shadows on the table;
+    phone: strength of a hand-held phone's processing (luma noise reduction that smears fine
+    texture, chroma smoothing, strong sharpening with halos); 0 = off.
     """
 
     defocus_px: float = 0.0
@@ -128,6 +145,8 @@ class Degradations:
     white_balance_error: float = 0.0
     sharpen: float = 0.3
     jpeg_quality: int = 92
+    hard_light: float = 0.0
+    phone: float = 0.0
 
 
 def default_camera(image_size=(4000, 3000), *, focal_over_width: float = 0.95,
@@ -220,6 +239,10 @@ class Scene:
             raise ValueError(f"look.table: {self.look.table!r} not one of {TABLES}")
         if not 0.0 <= self.pose.tilt_deg < 80.0:
             raise ValueError(f"pose.tilt_deg: {self.pose.tilt_deg} outside [0, 80)")
+        for name, v in (("sand.continuous", self.sand.continuous), ("look.wear", self.look.wear),
+                        ("degrade.hard_light", self.degrade.hard_light), ("degrade.phone", self.degrade.phone)):
+            if not 0.0 <= float(v) <= 1.0:
+                raise ValueError(f"{name}: {v} outside [0, 1]")
         if not 1 <= int(self.degrade.jpeg_quality) <= 100:
             raise ValueError(f"degrade.jpeg_quality: {self.degrade.jpeg_quality} outside 1..100")
 
@@ -315,6 +338,19 @@ DEFAULT_RANGES = {
     "vignetting": (0.0, 0.5),
     "light_gradient": (0.0, 0.4),
     "jpeg_quality": (70, 97),
+    # Looks, so that the analysis cannot tune itself to one (probabilities unless a range):
+    "dark_sand_p": 0.2,                       # a light plate or head with dark sand / pepper
+    "continuous_p": 0.2,                      # fine dense sand shown (partly) as smooth bands
+    "wear_p": 0.35,                           # scratches, dust and smudges on the plate
+    "hard_light_p": 0.15,                     # one low lamp: long grain shadows, hard shading
+    "strong_motion_p": 0.08,                  # a shaky hand: motion blur of strong_motion_px
+    "strong_motion_px": (3.0, 8.0),
+    "phone_p": 0.25,                          # phone processing: NR, halos, strong JPEG
+    "phone_jpeg_quality": (45, 80),
+    "degenerate_p": 0.5,                      # superposition: degenerate partner vs neighbour
+    "superposition_weight": (0.1, 0.5),
+    "centre_bolt_p": 0.6,                     # rectangular-membrane: a centre bolt shown
+    "square_frame_p": 0.5,                    # rectangular-membrane: clamped in a frame
 }
 
 
@@ -345,9 +381,11 @@ def _loguniform(rng, lo_hi):
 def random_scene(rng, **ranges) -> Scene:
     """Draw a Scene from ``DEFAULT_RANGES`` updated by ``ranges`` (same keys).
 
-    A range is (lo, hi) (inclusive integers for m, n, jpeg_quality) or a single value.
-    ``rng`` is a numpy Generator (or a seed). Colours, looks and tables are chosen to keep the
-    sand visible on the plate (white sand on dark plates, dark or coloured sand on light ones).
+    A range is (lo, hi) (inclusive integers for m, n, jpeg_quality) or a single value; keys
+    ending in _p are probabilities. ``rng`` is a numpy Generator (or a seed). Colours, looks and
+    tables are chosen to keep the sand visible on the plate (white sand on dark plates, dark or
+    coloured sand on light ones). "rectangular-membrane" (square plates; m, n = p, q >= 1) is
+    drawn only when listed in ``models``.
     """
     rng = np.random.default_rng(rng)
     unknown = set(ranges) - set(DEFAULT_RANGES)
@@ -356,23 +394,39 @@ def random_scene(rng, **ranges) -> Scene:
     R = {**DEFAULT_RANGES, **ranges}
     models = R["models"] if not isinstance(R["models"], str) else (R["models"],)
     model = str(models[rng.integers(len(models))])
-    m = int(rng.integers(R["m"][0], R["m"][1] + 1)) if not isinstance(R["m"], int) else R["m"]
+    square = model == "rectangular-membrane"
+    m_lo, m_hi = (R["m"], R["m"]) if isinstance(R["m"], int) else R["m"]
+    if square:
+        m_lo, m_hi = max(1, m_lo), max(1, m_hi)
+    m = int(rng.integers(m_lo, m_hi + 1))
     hub = None
     if model == "centre-held-plate" and rng.random() < 0.5:
         hub = float(rng.choice([0.02, 0.05, 0.1]))
     n_lo, n_hi = (R["n"], R["n"]) if isinstance(R["n"], int) else R["n"]
-    n0 = _first_n(model, m, hub)
+    n0 = 1 if square else _first_n(model, m, hub)
     n = int(rng.integers(max(n_lo, n0), max(n_hi, n0) + 1))
     radius = float(rng.choice([100.0, 120.0, 150.0, 160.0, 200.0]))
-    if model.endswith("membrane"):
+    dark_sand = rng.random() < R["dark_sand_p"]
+    if square:
+        plate = str(rng.choice(["black-steel", "brushed-aluminium", "brass", "white-paint", "drum-white"],
+                               p=[0.5, 0.15, 0.1, 0.15, 0.1]))
+    elif model.endswith("membrane"):
         plate = str(rng.choice(MEMBRANE_LOOKS, p=[0.55, 0.3, 0.15]))
+        if dark_sand:
+            plate = "drum-white"
     else:
-        plate = str(rng.choice(["black-steel", "grey-steel", "brushed-aluminium", "brass"],
-                               p=[0.45, 0.2, 0.2, 0.15]))
-    light_plate = plate in ("drum-white", "brushed-aluminium", "grey-steel", "brass", "drum-clear")
+        plate = str(rng.choice(["black-steel", "grey-steel", "brushed-aluminium", "brass", "white-paint",
+                                "green-paint", "spruce"], p=[0.38, 0.14, 0.15, 0.12, 0.1, 0.05, 0.06]))
+        if dark_sand and plate not in LIGHT_PLATES:
+            plate = str(rng.choice(["white-paint", "brass", "brushed-aluminium", "spruce"]))
+    light_plate = plate in LIGHT_PLATES
     if light_plate:
-        colour = str(rng.choice(["black", "blue", "red", "green", "white"],
-                                p=[0.3, 0.25, 0.2, 0.1, 0.15] if plate != "drum-white" else [0.4, 0.3, 0.2, 0.1, 0.0]))
+        very_light = plate in ("drum-white", "white-paint", "spruce", "brushed-aluminium")
+        colour = str(rng.choice(["black", "pepper", "coffee", "blue", "red", "green", "white"],
+                                p=[0.3, 0.2, 0.1, 0.2, 0.12, 0.08, 0.0] if very_light
+                                else [0.2, 0.15, 0.1, 0.2, 0.15, 0.08, 0.12]))
+        if dark_sand:
+            colour = str(rng.choice(DARK_SANDS))
     else:
         colour = str(rng.choice(["white", "beige", "salt", "gold", "red", "blue"],
                                 p=[0.35, 0.2, 0.15, 0.15, 0.08, 0.07]))
@@ -381,6 +435,7 @@ def random_scene(rng, **ranges) -> Scene:
     grain = _uniform(rng, R["grain_mm"])
     if antinodes:
         n_grains, grain = int(n_grains * 2.5), 0.4 * grain
+    continuous = float(rng.uniform(0.4, 1.0)) if rng.random() < R["continuous_p"] else 0.0
     sand = Sand(particles="antinodes" if antinodes else "nodes", n_grains=n_grains,
                 line_width_over_a=_loguniform(rng, R["line_width_over_a"]),
                 width_variation=float(rng.uniform(0.1, 0.6)), raggedness=float(rng.uniform(0.2, 1.0)),
@@ -388,20 +443,21 @@ def random_scene(rng, **ranges) -> Scene:
                 stray_fraction=_uniform(rng, R["stray_fraction"]), settling=_uniform(rng, R["settling"]),
                 spill_fraction=float(rng.uniform(0.0, 0.03)),
                 grain_mm=grain, grain_size_spread=float(rng.uniform(0.2, 0.5)), colour=colour,
-                colour_spread=float(rng.uniform(0.05, 0.25)))
+                colour_spread=float(rng.uniform(0.05, 0.25)), continuous=continuous)
     board = None
     if rng.random() < R["board_p"]:
         board = formats.Board(7, 5, round(0.16 * radius, 1), round(0.12 * radius, 1), "DICT_5X5_100", False)
+    shape = "square" if square else "circle"
     if rng.random() < R["no_markers_p"]:
-        rig = formats.Rig(formats.Plate("circle", radius, (0.0, 0.0)), None, board,
-                          None if board is None else default_rig(radius, n_tags=0, board=board).board_origin_mm)
+        bare = default_rig(radius, n_tags=0, board=board, shape=shape)
+        rig = formats.Rig(bare.plate, None, board, bare.board_origin_mm if board is not None else None)
     else:
         choices = R["n_tags"] if not isinstance(R["n_tags"], int) else (R["n_tags"],)
         n_tags = int(rng.choice([c for c in (2, 3, 4, 6, 8) if choices[0] <= c <= choices[-1]]))
         ids = rng.choice(587, size=n_tags, replace=False)
         rig = default_rig(radius, n_tags=n_tags, ids=[int(i) for i in ids],
                           size_mm=round(float(rng.uniform(0.18, 0.3)) * radius, 1),
-                          height_mm=_uniform(rng, R["height_mm"]), board=board)
+                          height_mm=_uniform(rng, R["height_mm"]), board=board, shape=shape)
     w, h = R["image_size"]
     if rng.random() < 0.3:
         w, h = h, w  # portrait
@@ -415,32 +471,59 @@ def random_scene(rng, **ranges) -> Scene:
                 roll_deg=_uniform(rng, R["roll_deg"]), fill=fill,
                 target_mm=(float(rng.normal(0, 0.05 * radius)), float(rng.normal(0, 0.05 * radius))))
     sup = None
+    phi = float(rng.uniform(0, 360))
+    mix = 0.0
     if rng.random() < R["superposition_p"]:
-        if m > 0 and rng.random() < 0.5:  # the degenerate partner, mixed in time
-            sup = Superposition(m, n, float(rng.uniform(0.1, 0.5)), 0.0, float(rng.uniform(30, 90)))
+        wt = _uniform(rng, R["superposition_weight"])
+        if square:
+            if m != n and rng.random() < R["degenerate_p"]:   # (q, p) mixed in time
+                sup = Superposition(n, m, wt, 0.0, float(rng.uniform(30, 90)))
+            else:
+                m2, n2 = max(1, m + int(rng.choice([-1, 1]))), n
+                sup = Superposition(m2, n2, wt, 0.0, float(rng.choice([0.0, 90.0])))
+        elif m > 0 and rng.random() < R["degenerate_p"]:  # the degenerate partner, mixed in time
+            sup = Superposition(m, n, wt, phi + 90.0 / m, float(rng.uniform(30, 90)))
         else:
             m2 = max(0, m + int(rng.choice([-1, 1])))
             n2 = max(_first_n(model, m2, hub), n + int(rng.choice([-1, 0, 1])))
-            if (m2, n2) != (m, n):
-                sup = Superposition(m2, n2, float(rng.uniform(0.1, 0.4)), float(rng.uniform(0, 360)),
-                                    float(rng.choice([0.0, 90.0])))
-    phi = float(rng.uniform(0, 360))
-    if sup is not None and sup.m == m and sup.n == n:
-        sup = replace(sup, phi_deg=phi + 90.0 / m)
+            if (m2, n2) == (m, n):
+                m2 = m + 1
+            sup = Superposition(m2, n2, wt, float(rng.uniform(0, 360)), float(rng.choice([0.0, 90.0])))
+    if square:
+        phi = 0.0
+        if m != n and rng.random() < 0.3:
+            mix = float(rng.uniform(5, 85))   # a mix of the degenerate (p, q), (q, p): still one mode
+    ring = None
+    bolt = False
+    if square:
+        ring = round(float(rng.uniform(0.06, 0.12)) * radius, 1) if rng.random() < R["square_frame_p"] else 0.0
+        bolt = bool(rng.random() < R["centre_bolt_p"])
+    wear = float(rng.uniform(0.15, 1.0)) if rng.random() < R["wear_p"] else 0.0
     look = Look(plate=plate, table=str(rng.choice(TABLES)), clutter=int(rng.integers(0, 8)),
-                frame=str(rng.choice(["white-card", "wood", "black-board"], p=[0.6, 0.2, 0.2])))
+                frame=str(rng.choice(["white-card", "wood", "black-board"], p=[0.6, 0.2, 0.2])),
+                ring_mm=ring, wear=wear, centre_bolt=bolt)
     jq = R["jpeg_quality"]
-    deg = Degradations(defocus_px=_uniform(rng, R["defocus_px"]), motion_px=_uniform(rng, R["motion_px"]),
+    motion = _uniform(rng, R["motion_px"])
+    if rng.random() < R["strong_motion_p"]:
+        motion = _uniform(rng, R["strong_motion_px"])
+    hard = float(rng.uniform(0.5, 1.0)) if rng.random() < R["hard_light_p"] else 0.0
+    phone = float(rng.uniform(0.4, 1.0)) if rng.random() < R["phone_p"] else 0.0
+    quality = int(rng.integers(jq[0], jq[1] + 1)) if not isinstance(jq, int) else jq
+    if phone > 0:
+        pq = R["phone_jpeg_quality"]
+        quality = min(quality, int(rng.integers(pq[0], pq[1] + 1)) if not isinstance(pq, int) else pq)
+    gradient = _uniform(rng, R["light_gradient"])
+    deg = Degradations(defocus_px=_uniform(rng, R["defocus_px"]), motion_px=motion,
                        motion_angle_deg=float(rng.uniform(0, 180)),
                        lens_blur_px=float(rng.uniform(0.3, 0.8)),
                        vignetting=_uniform(rng, R["vignetting"]),
-                       light_gradient=_uniform(rng, R["light_gradient"]),
+                       light_gradient=max(gradient, 0.3 * hard),
                        light_angle_deg=float(rng.uniform(0, 360)),
                        glare=_uniform(rng, R["glare"]) if plate not in MEMBRANE_LOOKS[:1] else 0.0,
                        streaks=int(rng.integers(0, 3)) if plate in ("brushed-aluminium", "grey-steel", "brass", "black-steel") else 0,
                        exposure=float(rng.uniform(0.6, 0.95)), noise=_loguniform(rng, R["noise"]),
                        white_balance_error=float(rng.uniform(0.0, 0.12)),
-                       sharpen=float(rng.uniform(0.0, 0.8)),
-                       jpeg_quality=int(rng.integers(jq[0], jq[1] + 1)) if not isinstance(jq, int) else jq)
-    return Scene(model=model, m=m, n=n, phi_deg=phi, nu=0.3, hub_ratio=hub, radius_mm=radius, rig=rig,
-                 camera=camera, pose=pose, sand=sand, superposition=sup, look=look, degrade=deg)
+                       sharpen=0.0 if phone > 0 else float(rng.uniform(0.0, 0.8)),
+                       jpeg_quality=quality, hard_light=hard, phone=phone)
+    return Scene(model=model, m=m, n=n, phi_deg=phi, nu=0.3, hub_ratio=hub, mix_deg=mix, radius_mm=radius,
+                 rig=rig, camera=camera, pose=pose, sand=sand, superposition=sup, look=look, degrade=deg)
