@@ -645,13 +645,14 @@ def format_table(fit: SweepFit) -> str:
     for r in fit.modes:
         note = []
         if r["outlier_photos"]:
-            note.append(f"{len(r['outlier_photos'])} outlier")
+            k = len(r["outlier_photos"])  # not in the mean; "photos" counts the ones used, as the CSV
+            note.append(f"+{k} outlier{'s' if k > 1 else ''}")
         if r["split"]:
             note.append("split")
         body.append([str(r["m"]), str(r["n"]), f"{r[fit.eigen_name]:.5f}", f"{r['predicted_hz']:.3f}",
                      f"{r['measured_hz']:.3f}",
                      "-" if r["measured_std_hz"] is None else f"{r['measured_std_hz']:.3f}",
-                     f"{r['deviation_percent']:+.2f}", str(r["count"]), ", ".join(note)])
+                     f"{r['deviation_percent']:+.2f}", str(len(r["photos"])), ", ".join(note)])
     widths = [max(len(h), *(len(c[i]) for c in body)) for i, h in enumerate(head)]
 
     def fmt(cells):
