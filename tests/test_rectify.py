@@ -83,10 +83,26 @@ def texture(rig, ppm=6.0, half_mm=240.0, tags=None):
     return T, A
 
 
-def render(rig, cam, R, t, *, ss=3, blur=0.7, noise=2.0, seed=0, tags=None):
-    """Grey photo of the plate plane (z = 0) and H_img_from_plate (undistorted px)."""
+def _srgb_decode(v):
+    x = np.asarray(v, np.float32) / 255.0
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+def _srgb_encode(lin):
+    x = np.clip(lin, 0.0, 1.0)
+    return 255.0 * np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+
+
+def render(rig, cam, R, t, *, ss=3, blur=0.7, noise=2.0, seed=0, tags=None, srgb=False):
+    """Grey photo of the plate plane (z = 0) and H_img_from_plate (undistorted px).
+
+    ``srgb``: the optics (sampling, blur) act in linear light and the photo is sRGB-encoded, as a
+    camera JPEG is; else everything happens on the grey levels directly.
+    """
     w, h = cam.image_size
     T, A = texture(rig, tags=tags)
+    if srgb:
+        T = _srgb_decode(T)
     H = cam.K @ np.c_[R[:, 0], R[:, 1], t]
     H /= H[2, 2]
     W, Hh = w * ss, h * ss
@@ -102,6 +118,8 @@ def render(rig, cam, R, t, *, ss=3, blur=0.7, noise=2.0, seed=0, tags=None):
     img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
     if blur:
         img = cv2.GaussianBlur(img, (0, 0), blur)
+    if srgb:
+        img = _srgb_encode(img)
     img += np.random.default_rng(seed).normal(0, noise, img.shape)
     return np.clip(img, 0, 255).astype(np.uint8), H
 
@@ -165,6 +183,27 @@ def test_corner_accuracy_under_blur(rig):
             assert np.mean(err) > 0.25  # the bias the edge refinement removes (keeps this test honest)
 
 
+def test_srgb_edges_remove_the_gamma_shrink(rig):
+    """Blur in linear light, then the sRGB curve: the encoded mid-level of a blurred border lies on
+    its dark side, so the tag shrinks (~1.1 px at sigma 1 here); srgb=True finds the edges in
+    linear light. On the tests' other (encoded-space) renders the default is the unbiased one."""
+    cam = camera(1200, 800)
+    R, t = framed_pose(cam, 20, 30, 10)
+    img, H = render(rig, cam, R, t, blur=1.0, noise=1.0, srgb=True)
+    inward = {}
+    for srgb in (False, True):
+        det = detect_tags(img, rig.markers.dictionary, srgb=srgb)
+        assert sorted(det.ids.tolist()) == [3, 11, 17, 29] and det.refined.all()
+        d = []
+        for i, c in zip(det.ids, det.corners_px):
+            ref = apply_h(H, rig.markers.tag_corners_mm(i))
+            out = (ref - ref.mean(axis=0)) / np.linalg.norm(ref - ref.mean(axis=0), axis=1)[:, None]
+            d.append(np.sum((ref - c) * out, axis=1))      # > 0: the corner lies inside the tag
+        inward[srgb] = np.concatenate(d)
+    assert inward[False].mean() > 0.5                       # px: the bias (keeps this test honest)
+    assert abs(inward[True].mean()) < 0.1 and np.abs(inward[True]).max() < 0.2    # px
+
+
 def test_two_tags_are_enough_and_one_is_not(rig):
     cam = camera(960, 720)
     R, t = framed_pose(cam, 30, -40)
@@ -188,11 +227,59 @@ def test_large_photo_detects_on_reduced_image(rig):
     t0 = time.perf_counter()
     det = detect_tags(img, rig.markers.dictionary)
     elapsed = time.perf_counter() - t0
-    assert det.downscale == 3 and det.refined.all()
+    assert det.downscale == 4 and det.refined.all()
     err = [np.linalg.norm(c - apply_h(H, rig.markers.tag_corners_mm(i)), axis=1)
            for i, c in zip(det.ids, det.corners_px)]
     assert len(det) == 4 and np.max(err) < 0.15
     assert elapsed < 2.0  # ~30 ms alone on 2 cores; generous for a shared CI machine
+
+
+@pytest.mark.parametrize("f", [2, 3, 4, 8])
+def test_reduce_image_keeps_the_pixel_centre_convention(f):
+    """A blob's centroid in the reduced image maps back with x_full = (x_small + 0.5) f - 0.5."""
+    from chladni_vision.rectify.tags import reduce_image
+
+    h, w = 403, 611                                   # not multiples of f: the crop must not shift
+    yy, xx = np.mgrid[0:h, 0:w]
+    x0, y0 = 301.3, 187.8
+    img = np.clip(200 * np.exp(-((xx - x0) ** 2 + (yy - y0) ** 2) / (2 * 9.0 ** 2)), 0, 255).astype(np.uint8)
+    small = reduce_image(img, f).astype(float)
+    assert small.shape == (h // f, w // f)
+    ys, xs = np.mgrid[0:small.shape[0], 0:small.shape[1]]
+    cx, cy = (xs * small).sum() / small.sum(), (ys * small).sum() / small.sum()
+    assert abs((cx + 0.5) * f - 0.5 - x0) < 0.05 and abs((cy + 0.5) * f - 0.5 - y0) < 0.05   # px
+
+
+def test_retry_downscale_from_predicted_tag_size(rig):
+    """A rig tag missing from the reduced image is looked for at the reduction its predicted size
+    needs (>= 24 px when reduced); one big enough already is occluded: no second pass."""
+    from chladni_vision.rectify.tags import TagDetections, _retry_downscale
+
+    mk = rig.markers
+    size = (4000, 3000)
+    for px_per_mm, f, want in ((2.0, 4, 2), (1.0, 4, 1), (4.0, 4, None), (2.0, 2, None)):
+        H = np.array([[px_per_mm, 0, 2000.0], [0, px_per_mm, 1500.0], [0, 0, 1]])  # side 36 mm x px/mm
+        ids = np.array([3, 11, 17])
+        corners = np.array([apply_h(H, mk.tag_corners_mm(i)) for i in ids])
+        det = TagDetections(ids, corners, f)
+        assert _retry_downscale(det, mk, None, size, f) == want, (px_per_mm, f)
+        assert _retry_downscale(det.select([True, False, False]), mk, None, size, f) == f // 2
+        assert _retry_downscale(det.select([True, False, False]), mk, None, size, 1) is None
+
+
+def test_small_tags_in_a_large_photo_are_found_finer(rig):
+    """Tags of ~50 px in a 12 MP photo vanish at the automatic 4x reduction; rectify_markers looks
+    again at 2x and meets the accuracy target."""
+    cam = camera(4000, 3000)
+    R, t = pose(15, 40, 5, distance_mm=3100.0)          # 36 mm tags ~ 50 px
+    img, H = render(rig, cam, R, t, ss=1, blur=1.0)
+    side = np.linalg.norm(np.diff(apply_h(H, rig.markers.tag_corners_mm(3)), axis=0), axis=1).min()
+    assert 40 < side < 60
+    assert len(detect_tags(img, rig.markers.dictionary)) < 4       # the premise: some missed at 4x
+    rect = rectify_markers(img, rig)
+    assert rect and rect.markers_used == 4 and rect.details["detect_downscale"] == 2
+    c_err, r_err = centre_radius_error(rect, cam, R, t)
+    assert c_err < 0.3 and abs(r_err) < 0.2
 
 
 def test_height_moves_plane_to_plate_surface(rig):

@@ -1,9 +1,9 @@
 """Fiducial path: AprilTag / ArUco tags or a ChArUco board in the plate plane -> homography.
 
 Tags are found on a reduced image (a 24 MP photo costs about as much as a 1.5 MP one) and their
-corners refined at full resolution with cv2.cornerSubPix. All corners of all rig tags seen go
-into one robust homography (USAC MAGSAC++), fitted plate -> image so that the threshold and the
-least-squares refinement act on pixel errors, where the noise is.
+corners refined at full resolution, reading only small windows about each tag's edges. All
+corners of all rig tags seen go into one robust homography (USAC MAGSAC++), fitted plate -> image
+so that the threshold and the least-squares refinement act on pixel errors, where the noise is.
 """
 from __future__ import annotations
 
@@ -15,10 +15,14 @@ import numpy as np
 from ..formats import Camera, Rig, aruco_dictionary
 from ._core import (Rectification, apply_h, as_grey8, camera_for, failed, finish, undistort_px)
 
-#: Detection runs on an image reduced to about this many pixels, by at most 4x per side, so that
-#: a tag of 80 px at full resolution is still 20 px when detected.
-_DETECT_PIXELS = 1.0e6
+#: Detection runs on an image reduced by a power of two (2 x 2 box means, ~1 ms per halving at
+#: 12 MP) to about this many pixels, by at most 4x per side: 2x from 1.4 MP, 4x from 5.6 MP, so
+#: a 30 mm tag (~100 px at 12 MP) keeps >= 24 px. Tags missed there are looked for again at the
+#: reduction their predicted size needs (rectify_markers).
+_DETECT_PIXELS = 0.35e6
 _MAX_DOWNSCALE = 4
+#: Smallest tag side (px, in the reduced image) that the detector finds reliably.
+_MIN_DETECT_SIDE_PX = 24.0
 
 
 @dataclass
@@ -41,17 +45,67 @@ class TagDetections:
 
 
 def auto_downscale(shape) -> int:
-    """Integer reduction per side for detection on an image of ``shape`` (h, w)."""
+    """Reduction per side (a power of two) for detection on an image of ``shape`` (h, w)."""
     n = float(shape[0]) * float(shape[1])
-    return int(max(1, min(_MAX_DOWNSCALE, math.floor(math.sqrt(n / _DETECT_PIXELS)))))
+    r = math.sqrt(max(n, 1.0) / _DETECT_PIXELS)
+    return int(min(_MAX_DOWNSCALE, 2 ** max(0, math.floor(math.log2(max(r, 1.0))))))
 
 
-def _detector(dictionary: str, refine: str = "none"):
+def reduce_image(grey8: np.ndarray, f: int) -> np.ndarray:
+    """``grey8`` reduced ``f`` times per side by f x f box means (pixel (i, j) of the result covers
+    full-resolution px [f i, f i + f) x [f j, f j + f): x_full = (x_small + 0.5) f - 0.5).
+
+    A power of two is a cascade of exact halvings (INTER_LINEAR at 0.5 is the 2 x 2 mean and the
+    fastest reduction OpenCV has); other factors use INTER_AREA on a crop to a multiple of f, which
+    keeps its exact-integer path (a non-integer ratio is ~3x slower).
+    """
+    import cv2
+
+    if f == 1:
+        return grey8
+    if f & (f - 1) == 0:
+        s = grey8
+        while f > 1:
+            h, w = s.shape
+            s = cv2.resize(s[: h // 2 * 2, : w // 2 * 2], (w // 2, h // 2), interpolation=cv2.INTER_LINEAR)
+            f //= 2
+        return s
+    h, w = grey8.shape
+    return cv2.resize(grey8[: h // f * f, : w // f * f], (w // f, h // f), interpolation=cv2.INTER_AREA)
+
+
+def _bilinear(grey8: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``grey8`` at (x, y) px (clamped to the image), float32.
+
+    Gathers only the samples asked for: no full-image float copy, no remap map-size limit.
+    """
+    h, w = grey8.shape
+    x = np.clip(x, 0.0, w - 1.000001)
+    y = np.clip(y, 0.0, h - 1.000001)
+    x0 = np.floor(x).astype(np.intp)
+    y0 = np.floor(y).astype(np.intp)
+    fx = (x - x0).astype(np.float32)
+    fy = (y - y0).astype(np.float32)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    top = grey8[y0, x0] * (1 - fx) + grey8[y0, x1] * fx
+    bot = grey8[y1, x0] * (1 - fx) + grey8[y1, x1] * fx
+    return top * (1 - fy) + bot * fy
+
+
+def _detector(dictionary: str, refine: str = "none", *, reduced: bool = False):
     import cv2
 
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = {"none": cv2.aruco.CORNER_REFINE_NONE,
                                      "subpix": cv2.aruco.CORNER_REFINE_SUBPIX}[refine]
+    if reduced:
+        # A reduced image is chosen so that tags keep >= 3 px cells: the 3 px threshold window
+        # (OpenCV's default scales are 3, 13, 23) only serves finer tags. Two scales, 5 and 15,
+        # cost 0.6x the default and found as many tags on 12 MP renders (one more at 45 deg).
+        params.adaptiveThreshWinSizeMin = 5
+        params.adaptiveThreshWinSizeMax = 15
+        params.adaptiveThreshWinSizeStep = 10
     return cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
 
 
@@ -92,7 +146,8 @@ def refine_corners(grey8: np.ndarray, corners_px: np.ndarray, cells: int, *, max
 
 
 def refine_corners_edges(grey8: np.ndarray, corners_px: np.ndarray, cells: int, *, n_samples: int = 12,
-                         step_px: float = 0.25, iterations: int = 4) -> tuple:
+                         step_px: float = 0.25, iterations: int = 4, max_shift_px=None,
+                         srgb: bool = False) -> tuple:
     """Corners as intersections of the four fitted outer border edges (unbiased under symmetric blur).
 
     cornerSubPix pulls the corner of a blurred L into the square (about 0.35 sigma of the blur
@@ -101,10 +156,13 @@ def refine_corners_edges(grey8: np.ndarray, corners_px: np.ndarray, cells: int, 
     normal, within +-40 % of a border cell (so that the data bits stay out), the edge is where
     the profile crosses the mean of its two ends: for a symmetric blur of a step that is the
     step itself. The window is re-centred on the edge found and the search repeated.
-    Returns (corners (N, 4, 2), ok (N,) bool); a tag whose edges are not clean keeps its input.
+    ``srgb``: the grey levels are sRGB-encoded (a camera JPEG): the crossing is found in linear
+    light, where the blur happened (encoded, a blurred step's mid-level lies on its dark side:
+    the tag shrinks by ~0.2 blur widths).
+    Returns (corners (N, 4, 2), ok (N,) bool); a tag whose edges are not clean, or whose corners
+    moved more than ``max_shift_px`` (scalar or (N,); default 0.3 of a border cell + 0.5 px),
+    keeps its input.
     """
-    import cv2
-
     c = np.asarray(corners_px, np.float64).reshape(-1, 4, 2)
     n = len(c)
     if n == 0:
@@ -123,18 +181,18 @@ def refine_corners_edges(grey8: np.ndarray, corners_px: np.ndarray, cells: int, 
     m = int(np.ceil(half.max() / step_px))
     s = np.arange(-m, m + 1) * step_px
     inside = np.abs(s)[None, None, :] <= half[..., None]                # (n, 4, P)
-    g32 = grey8.astype(np.float32)
     edge = np.zeros(base.shape[:-1])                                   # offset of the edge along nrm
     good = np.ones(base.shape[:-1], bool)
     for _ in range(iterations):
         pts = base[..., None, :] + (edge[..., None, None] + s[:, None]) * nrm[:, :, None, None, :]
-        flat = pts.reshape(1, -1, 2).astype(np.float32)
-        prof = cv2.remap(g32, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE).reshape(pts.shape[:-1])   # (n, 4, k, P)
+        prof = _bilinear(grey8, pts[..., 0], pts[..., 1])                # (n, 4, k, P)
         ia = m - np.floor(half / step_px).astype(int)                  # window ends per side
         ib = m + np.floor(half / step_px).astype(int)
         lo = np.take_along_axis(prof, np.broadcast_to(ia[:, :, None, None], prof.shape[:-1] + (1,)), -1)[..., 0]
         hi = np.take_along_axis(prof, np.broadcast_to(ib[:, :, None, None], prof.shape[:-1] + (1,)), -1)[..., 0]
+        step = hi - lo
+        if srgb:
+            prof, lo, hi = _srgb_to_linear(prof), _srgb_to_linear(lo), _srgb_to_linear(hi)
         mid = 0.5 * (lo + hi)
         above = (prof >= mid[..., None]) & inside[:, :, None, :]
         below = (prof < mid[..., None]) & inside[:, :, None, :]
@@ -147,52 +205,78 @@ def refine_corners_edges(grey8: np.ndarray, corners_px: np.ndarray, cells: int, 
         b = np.take_along_axis(prof, (q + 1)[..., None], -1)[..., 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = np.clip(np.where(b > a, (mid - a) / (b - a), 0.5), 0.0, 1.0)
-        edge = edge + np.where(found, s[q] + frac * step_px, 0.0)
-        good = found & (hi - lo > 10.0)                                # a real step, not noise
+        delta = np.where(found, s[q] + frac * step_px, 0.0)
+        edge = edge + delta
+        good = found & (step > 10.0)                                   # a real step, not noise
+        if not good.any() or np.abs(delta[good]).max() < 0.005:       # converged (px)
+            break
     ep = base + edge[..., None] * nrm[:, :, None, :]
-    out, ok = c.copy(), np.zeros(n, bool)
-    for i in range(n):
-        lines = []
-        for k in range(4):
-            q = ep[i, k][good[i, k]]
-            if len(q) < max(4, n_samples // 2):
-                break
-            o = q.mean(axis=0)
-            _, _, vt = np.linalg.svd(q - o)                            # total least squares line
-            res = (q - o) @ vt[1]
-            keep = np.abs(res) < max(0.3, 3.0 * 1.4826 * np.median(np.abs(res)))
-            if 4 <= keep.sum() < len(q):
-                o = q[keep].mean(axis=0)
-                _, _, vt = np.linalg.svd(q[keep] - o)
-            dirn = vt[0]
-            lines.append(np.array([-dirn[1], dirn[0], dirn[1] * o[0] - dirn[0] * o[1]]))  # a x + b y + c = 0
-        if len(lines) < 4:
-            continue
-        X = np.array([np.cross(lines[k - 1], lines[k]) for k in range(4)])  # corner k: sides k-1 and k
-        if np.any(np.abs(X[:, 2]) < 1e-12):
-            continue
-        new = X[:, :2] / X[:, 2:3]
-        if np.linalg.norm(new - c[i], axis=1).max() < 0.3 * L[i].min() / cells + 0.5:
-            out[i], ok[i] = new, True
+    tol = 0.3 * L.min(axis=1) / cells + 0.5 if max_shift_px is None else np.broadcast_to(
+        np.asarray(max_shift_px, np.float64), (n,))
+    # Total least squares line per side (all sides at once: weighted 2 x 2 scatter, eigh), then
+    # once more without the samples beyond 3 robust sigmas (min 0.3 px) when >= 4 remain.
+    o, nv, res = _tls_lines(ep, good)
+    a = np.where(good, np.abs(res), np.inf)
+    srt = np.sort(a, axis=-1)
+    cnt = good.sum(axis=-1)
+    lo_i, hi_i = np.maximum(cnt - 1, 0) // 2, cnt // 2
+    med = 0.5 * (np.take_along_axis(srt, lo_i[..., None], -1)[..., 0]
+                 + np.take_along_axis(srt, np.minimum(hi_i, n_samples - 1)[..., None], -1)[..., 0])
+    keep = good & (a < np.maximum(0.3, 3.0 * 1.4826 * med)[..., None])
+    nk = keep.sum(axis=-1)
+    use = np.where(((nk >= 4) & (nk < cnt))[..., None], keep, good)
+    o, nv, _ = _tls_lines(ep, use)
+    lines = np.concatenate([nv, -np.sum(nv * o, axis=-1, keepdims=True)], axis=-1)  # a x + b y + c = 0
+    X = np.cross(np.roll(lines, 1, axis=1), lines)                   # corner k: sides k-1 and k
+    valid = (cnt >= max(4, n_samples // 2)).all(axis=1) & (np.abs(X[..., 2]) >= 1e-12).all(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        new = X[..., :2] / X[..., 2:3]
+    valid &= np.isfinite(new).all(axis=(1, 2))
+    new = np.where(valid[:, None, None], new, c)
+    moved = np.where(valid, np.linalg.norm(new - c, axis=2).max(axis=1), np.inf)
+    ok = valid & (moved < tol)
+    out = np.where(ok[:, None, None], new, c)
     return out, ok
 
 
+def _srgb_to_linear(v: np.ndarray) -> np.ndarray:
+    """sRGB-encoded grey levels (0-255) -> linear light on the same 0-255 scale."""
+    x = np.clip(np.asarray(v, np.float32) / 255.0, 0.0, 1.0)
+    return 255.0 * np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+def _tls_lines(pts: np.ndarray, w: np.ndarray):
+    """Total least squares lines through ``pts`` (..., k, 2) with 0/1 weights ``w`` (..., k):
+    (centroid (..., 2), unit normal (..., 2), signed residuals (..., k))."""
+    wf = w.astype(np.float64)
+    sw = np.maximum(wf.sum(axis=-1), 1.0)
+    o = np.einsum("...k,...ki->...i", wf, pts) / sw[..., None]
+    dq = pts - o[..., None, :]
+    C = np.einsum("...k,...ki,...kj->...ij", wf, dq, dq)
+    _, vec = np.linalg.eigh(C)                                       # ascending: normal first
+    nv = vec[..., :, 0]
+    return o, nv, np.einsum("...ki,...i->...k", dq, nv)
+
+
 def detect_tags(grey, dictionary: str = "DICT_APRILTAG_36h11", *, downscale: int | None = None,
-                refine: str = "edges") -> TagDetections:
+                refine: str = "edges", srgb: bool = False) -> TagDetections:
     """Find tags of an OpenCV dictionary in a grey (or BGR) photo.
 
-    ``downscale``: integer reduction per side for the detection pass (None: automatic, about 1 MP,
-    at most 4x); the corners are then refined on the full image with cv2.cornerSubPix.
+    ``downscale``: integer reduction per side for the detection pass (None: automatic, a power of
+    two, at most 4x; see auto_downscale); the corners are then refined on the full image
+    (cv2.cornerSubPix, then the border's edge lines unless ``refine="subpix"``). A corner that
+    started far from its refined place (coarse detection of a small tag) is kept only when a
+    second refinement from it stays within 0.25 px; else ``refined`` is False for that tag.
+    ``srgb=True``: find the edges in linear light (the grey levels of a camera JPEG are
+    sRGB-encoded; see refine_corners_edges). Off by default.
     Corners are in the input photo's px frame (pixel-centre convention).
     """
-    import cv2
-
     g = as_grey8(grey, "grey")
     f = auto_downscale(g.shape) if downscale is None else int(downscale)
     if f < 1:
         raise ValueError(f"downscale must be a positive integer, got {downscale!r}")
-    det = _detector(dictionary, "none")
-    small = g if f == 1 else cv2.resize(g, (g.shape[1] // f, g.shape[0] // f), interpolation=cv2.INTER_AREA)
+    det = _detector(dictionary, "none", reduced=f > 1)
+    small = reduce_image(g, f)
     corners, ids, _ = det.detectMarkers(small)
     if ids is None or len(ids) == 0:
         return TagDetections(np.zeros(0, int), np.zeros((0, 4, 2)), f, np.zeros(0, bool))
@@ -202,7 +286,20 @@ def detect_tags(grey, dictionary: str = "DICT_APRILTAG_36h11", *, downscale: int
     cells = int(aruco_dictionary(dictionary).markerSize) + 2
     c, ok = refine_corners(g, c, cells, max_shift_px=max(2.0, 1.5 * f))
     if refine == "edges":
-        c, ok_e = refine_corners_edges(g, c, cells)
+        # A corner from a coarse detection of a small tag can be off by ~1 px of the reduced image;
+        # the edges then still converge onto the border, but the move exceeds the tight limit.
+        # Such a tag is accepted only when the refinement started from its result stays put.
+        strict = 0.3 * np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2).min(axis=1) / cells + 0.5
+        c_e, ok_e = refine_corners_edges(g, c, cells, max_shift_px=strict + 1.5 * (f - 1), srgb=srgb)
+        far = ok_e & (np.linalg.norm(c_e - c, axis=2).max(axis=1) >= strict)
+        if far.any():
+            c_2, ok_2 = refine_corners_edges(g, c_e[far], cells, srgb=srgb)
+            stable = ok_2 & (np.linalg.norm(c_2 - c_e[far], axis=2).max(axis=1) < 0.25)
+            idx = np.flatnonzero(far)
+            c_e[idx[stable]] = c_2[stable]
+            c_e[idx[~stable]] = c[idx[~stable]]
+            ok_e[idx[~stable]] = False
+        c = c_e
         ok &= ok_e
     return TagDetections(np.asarray(ids, int).ravel(), c, f, ok)
 
@@ -216,8 +313,7 @@ def _board_points(grey8, rig: Rig, f: int):
 
     board = rig.board.cv_board()
     det = cv2.aruco.CharucoDetector(board)
-    small = grey8 if f == 1 else cv2.resize(grey8, (grey8.shape[1] // f, grey8.shape[0] // f),
-                                            interpolation=cv2.INTER_AREA)
+    small = reduce_image(grey8, f)
     ch_corners, ch_ids, _, _ = det.detectBoard(small)
     if ch_ids is None or len(ch_ids) < 4:
         return None
@@ -247,25 +343,37 @@ def _px_per_mm_guess(img, ids, rig) -> float:
     return float(d_px / d_mm) if d_mm > 0 else 1.0
 
 
-def _missing_tags_in_view(det: TagDetections, mk, camera, size) -> bool:
-    """True when a rig tag was not found although the tags found put it inside the photo."""
+def _retry_downscale(det: TagDetections, mk, camera, size, f: int) -> int | None:
+    """A finer reduction to look again at, when a rig tag was not found although the tags found
+    put it inside the photo; None when there is no need (or no hope: the tag would not be larger).
+
+    With two or more rig tags found, the missing tags' predicted sides give the reduction that
+    makes them >= _MIN_DETECT_SIDE_PX (a tag big enough already is occluded or not there: no
+    second pass). With fewer, half the reduction.
+    """
+    found = set(det.ids.tolist())
+    missing = [tid for tid in mk.tags if tid not in found]
+    if not missing or f <= 1:
+        return None
     seen = [i for i, tid in enumerate(det.ids.tolist()) if tid in mk.tags]
-    missing = [tid for tid in mk.tags if tid not in set(det.ids.tolist())]
-    if not missing:
-        return False
     if len({det.ids[i] for i in seen}) < 2:
-        return True
+        return f // 2
     plate = np.vstack([mk.tag_corners_mm(det.ids[i]) for i in seen])
     img = undistort_px(np.vstack([det.corners_px[i] for i in seen]), camera)
     H, _ = _fit_homography(plate, img, 1.0e3)
     if H is None:
-        return True
+        return f // 2
     w, h = size
+    sides = []
     for tid in missing:
         c = apply_h(H, mk.tag_corners_mm(tid))
         if np.all((c[:, 0] > 0) & (c[:, 0] < w - 1) & (c[:, 1] > 0) & (c[:, 1] < h - 1)):
-            return True
-    return False
+            sides.append(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1).min())
+    if not sides:
+        return None
+    need = min(sides) / _MIN_DETECT_SIDE_PX           # largest reduction that keeps the tag detectable
+    f_new = 1 if need < 2 else 2 ** int(math.floor(math.log2(need)))
+    return f_new if f_new < f else None
 
 
 def _fit_homography(plate_mm: np.ndarray, img_u: np.ndarray, thr_px: float):
@@ -313,13 +421,14 @@ def _tilt_deg(H_img_from_plate: np.ndarray, camera: Camera) -> float:
 
 
 def rectify_markers(grey, rig: Rig, camera: Camera | None = None, *, detections: TagDetections | None = None,
-                    downscale: int | None = None) -> Rectification:
+                    downscale: int | None = None, srgb: bool = False) -> Rectification:
     """Image -> plate homography from the rig's tags (and/or its ChArUco board).
 
     Any two rig tags (8 corners) are enough. Returns a falsy Rectification with a reason when
     fewer are found. With a camera the corners are undistorted first; with a camera and a
     non-zero ``markers.height_mm`` the pose is recovered and the plane moved to the plate surface.
-    ``detections`` lets a caller pass tags it already found (input photo px).
+    ``detections`` lets a caller pass tags it already found (input photo px); ``srgb`` is passed
+    to detect_tags (edges in linear light for sRGB-encoded photos).
     """
     g = as_grey8(grey, "grey")
     h, w = g.shape
@@ -332,12 +441,18 @@ def rectify_markers(grey, rig: Rig, camera: Camera | None = None, *, detections:
     found_ids, used_ids = [], []
     mk = rig.markers
     if mk is not None:
-        det = detections if detections is not None else detect_tags(g, mk.dictionary, downscale=f)
-        if detections is None and f > 1 and _missing_tags_in_view(det, mk, camera, (w, h)):
-            # Small or far tags can vanish in the reduced image: look once more at full resolution.
-            det_full = detect_tags(g, mk.dictionary, downscale=1)
-            if len(set(det_full.ids.tolist()) & set(mk.tags)) > len(set(det.ids.tolist()) & set(mk.tags)):
-                det = det_full
+        det = detections if detections is not None else detect_tags(g, mk.dictionary, downscale=f, srgb=srgb)
+        # Small or far tags can vanish in the reduced image: look again, finer, at most twice.
+        f_try = f
+        for _ in range(2):
+            if detections is not None:
+                break
+            f_try = _retry_downscale(det, mk, camera, (w, h), f_try)
+            if f_try is None:
+                break
+            det_fine = detect_tags(g, mk.dictionary, downscale=f_try, srgb=srgb)
+            if len(set(det_fine.ids.tolist()) & set(mk.tags)) > len(set(det.ids.tolist()) & set(mk.tags)):
+                det = det_fine
         found_ids = sorted(set(det.ids.tolist()))
         for tid, cpx in zip(det.ids.tolist(), det.corners_px):
             if tid in mk.tags:
@@ -346,6 +461,7 @@ def rectify_markers(grey, rig: Rig, camera: Camera | None = None, *, detections:
                 groups += [("tag", tid)] * 4
                 used_ids.append(tid)
         details["tags_found"] = found_ids
+        details["detect_downscale"] = int(det.downscale)
     if rig.board is not None:
         bp = _board_points(g, rig, f)
         if bp is not None:
