@@ -23,6 +23,11 @@ How (docs/analysis.md, "Segmentation"):
 6. Polarity of the particles from the physics (sand runs along the diameters and piles in the
    centre; powder mounds alternate with empty nodal circles along each ray and leave the
    centre of an m >= 1 mode bare, but heap on it for m = 0), confirmed by the shape.
+7. Powder: the density again over the plate's lower envelope over ~0.35 a (the block
+   background rides up on mounds that wide).
+
+Speed: statistics are percentiles of strided subsamples, streaks are found at half the work
+scale, and maps that are smooth anyway (texture damping, shapes) live on the half grid.
 """
 from __future__ import annotations
 
@@ -114,22 +119,38 @@ def to_grey(image: np.ndarray) -> np.ndarray:
 
 def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
     """Per-block percentiles of ``img`` over ``valid`` pixels: list of (Hb, Wb) arrays, NaN where
-    fewer than a quarter of a block's pixels are valid."""
+    fewer than a quarter of a block's pixels are valid. Blocks of >= 12 px are sampled every
+    second pixel in each direction (>= 36 samples, 4x less to sort; the background is a smooth
+    surface through these values anyway)."""
     H, W = img.shape
     Hb, Wb = -(-H // b), -(-W // b)
     pad = ((0, Hb * b - H), (0, Wb * b - W))
     v = np.pad(valid, pad, constant_values=False)
     x = np.pad(img, pad, mode="edge")
-    x = np.where(v, x, np.inf).reshape(Hb, b, Wb, b).transpose(0, 2, 1, 3).reshape(Hb, Wb, b * b)
-    n = v.reshape(Hb, b, Wb, b).sum(axis=(1, 3))
+    st = 2 if b >= 12 else 1
+    bs = -(-b // st)
+    v = v.reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
+    x = x.reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
+    x = np.where(v, x, np.float32(np.inf)).transpose(0, 2, 1, 3).reshape(Hb, Wb, bs * bs)
+    n = v.sum(axis=(1, 3))
     x.sort(axis=-1)
     out = []
     for q in qs:
-        k = np.clip(np.round(q * (n - 1)).astype(np.int64), 0, b * b - 1)
+        k = np.clip(np.round(q * (n - 1)).astype(np.int64), 0, bs * bs - 1)
         p = np.take_along_axis(x, k[..., None], axis=-1)[..., 0].astype(np.float32)
-        p[n < 0.25 * b * b] = np.nan
+        p[n < 0.25 * bs * bs] = np.nan
         out.append(p)
     return out
+
+
+def _pct(a: np.ndarray, sel: np.ndarray, q, step: int = 3):
+    """Percentile(s) ``q`` of ``a`` over ``sel`` on a strided subsample (every ``step``-th pixel in
+    each direction: 9x fewer values to copy and partition; at the work scale that still leaves
+    ~35 000 plate pixels, and the maps it is used on are smooth at that scale)."""
+    v = a[::step, ::step][sel[::step, ::step]]
+    if v.size < 50:
+        v = a[sel]
+    return np.percentile(v, q)
 
 
 def _replace_sand_blocks(grid: np.ndarray, sign: float, rounds: int = 2) -> np.ndarray:
@@ -154,9 +175,11 @@ def _replace_sand_blocks(grid: np.ndarray, sign: float, rounds: int = 2) -> np.n
     return x
 
 
-def _fill_smooth_upsample(grid: np.ndarray, b: int, shape, smooth_blocks: float = 1.0) -> np.ndarray:
+def _fill_smooth_upsample(grid: np.ndarray, b: int, shape, smooth_blocks: float = 1.0,
+                          step: int = 1) -> np.ndarray:
     """Fill NaN blocks from the nearest valid block, smooth, and resize to ``shape`` so that a
-    block's value sits at its centre pixel."""
+    block's value sits at its centre pixel. ``step`` 2: on the half grid (pixel i = work pixel
+    2 i, to within half a work pixel), ``shape`` still the work shape."""
     import cv2
     from scipy import ndimage
 
@@ -170,6 +193,10 @@ def _fill_smooth_upsample(grid: np.ndarray, b: int, shape, smooth_blocks: float 
         grid = cv2.GaussianBlur(grid.astype(np.float32), (0, 0), smooth_blocks,
                                 borderType=cv2.BORDER_REPLICATE)
     Hb, Wb = grid.shape
+    if step > 1:
+        up = cv2.resize(grid, (-(-Wb * b // step), -(-Hb * b // step)),
+                        interpolation=cv2.INTER_LINEAR)
+        return up[: -(-shape[0] // step), : -(-shape[1] // step)]
     up = cv2.resize(grid, (Wb * b, Hb * b), interpolation=cv2.INTER_LINEAR)
     return up[: shape[0], : shape[1]]
 
@@ -180,7 +207,10 @@ def plate_mask(shape, center_px, radius_px, *, rim_margin: float = 0.015,
     H, W = shape
     cx, cy = center_px
     yy, xx = np.ogrid[:H, :W]
-    r2 = ((xx - cx) ** 2 + (yy - cy) ** 2) / float(radius_px) ** 2
+    ir = np.float32(1.0 / float(radius_px))
+    dx = (xx.astype(np.float32) - np.float32(cx)) * ir
+    dy = (yy.astype(np.float32) - np.float32(cy)) * ir
+    r2 = dx * dx + dy * dy
     m = r2 < (1.0 - rim_margin) ** 2
     if bolt_radius_over_a:
         m &= r2 > float(bolt_radius_over_a) ** 2
@@ -203,18 +233,33 @@ def _components_shape(mask: np.ndarray, min_area: int):
     compact = area[keep] / side[keep] ** 2
     w = area[keep] / area[keep].sum()
     dt = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
-    half_w = float(np.percentile(dt[mask], 90)) if mask.any() else 0.0
+    half_w = float(_pct(dt, mask, 90)) if mask.any() else 0.0
     return float((compact * w).sum()), half_w, int(keep.sum())
 
 
-def _texture_excess(g, scale, plate, sigma_d):
-    """Grain-scale texture (local RMS of the fine high-pass, relative to the light level) above
-    the plate's own (30th percentile): grains make it, smooth light does not."""
+def _grain_highpass(g):
+    """Grain-scale high-pass of the work image (1-2 px grains)."""
     import cv2
 
-    hp = g - cv2.GaussianBlur(g, (0, 0), 1.2)
-    tex = np.sqrt(cv2.GaussianBlur(hp * hp, (0, 0), 2.0 * sigma_d)) / scale
-    t_plate = float(np.percentile(tex[::2, ::2][plate[::2, ::2]], 30))
+    return g - cv2.GaussianBlur(g, (0, 0), 1.2)
+
+
+def _texture_excess(g, scale, plate, sigma_d, hp=None):
+    """Grain-scale texture (local RMS of the fine high-pass, relative to the light level) above
+    the plate's own (30th percentile): grains make it, smooth light does not. Returned at half
+    the work scale (pixel (i, j) is work pixel (2i, 2j)): it is a local RMS over >= 2 sigma_d,
+    and it only steers a smooth damping factor."""
+    import cv2
+
+    if hp is None:
+        hp = _grain_highpass(g)
+    e2 = cv2.pyrDown(hp * hp)                       # 2x2-area mean: no grain energy lost
+    tex = np.sqrt(np.clip(cv2.GaussianBlur(e2, (0, 0), max(0.5, np.sqrt(max(
+        (2.0 * sigma_d) ** 2 - 1.0, 0.0)) / 2)), 0, None))
+    h, w = tex.shape
+    tex /= scale[:2 * h:2, :2 * w:2][:h, :w]
+    ph = plate[:2 * h:2, :2 * w:2]
+    t_plate = float(_pct(tex, ph, 30, 2))
     return np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None))
 
 
@@ -235,21 +280,114 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
     return M[:, i0] * (1 - w) + M[:, i1] * w
 
 
-def _destreak(g, plate, center, Rs, ref, sand_brighter, details, *, max_bands: int = 4):
-    """Remove specular streaks (reflected tube lights, a window edge) from the work image ``g``.
+def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk):
+    """Samples of ``g`` across (rows: s, -half..half) and along (cols: t) the line at angle ``a``
+    (normal direction, rad) and offset ``r0`` (px from the centre), on the plate; with the
+    running-median profile along the band above the straight baseline between the strip's
+    sides (``C``). None when less than half the chord is on the plate."""
+    import cv2
 
-    A streak is a long, straight, bright band across the plate, smooth (no grain texture) and
-    usually off-centre; sand lines of a circular plate are radial or circular and grainy, and the
-    straight lines of square plates are grainy too, so smoothness is what condemns a band. Bands
-    are peaks of a Hough transform of the bright low-pass residual (normalised by the chord
-    length: a streak fills its chord). Each is sampled in a strip across it; its profile is a
-    running median along the band (sand crossing it is a small part of the window), above the
-    straight baseline between the strip's two sides. A smooth band's profile is subtracted, so
-    the sand that crosses it survives and the plate beside it is not mistaken for dark sand.
-    Returns the corrected image (or ``g`` itself).
+    sft = np.arange(-half, half + 1.0)
+    frac = (sft[:, None] + half) / (2.0 * half)
+    nx, ny = np.cos(a), np.sin(a)
+    L = np.sqrt(max(Rs * Rs - r0 * r0, 0.0))
+    t = np.arange(-L, L + 1.0)
+    mx = (center[0] + r0 * nx - t[None, :] * ny + sft[:, None] * nx).astype(np.float32)
+    my = (center[1] + r0 * ny + t[None, :] * nx + sft[:, None] * ny).astype(np.float32)
+    V = cv2.remap(plate_u8, mx, my, cv2.INTER_NEAREST, borderValue=0) > 0
+    cols = V[half - edge: half + edge + 1].all(axis=0)        # the band's core on the plate
+    if cols.sum() < 0.5 * len(t):
+        return None
+    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
+    V = V[:, cols]
+    # off the plate (a streak near the rim): the nearest sample on the plate along s
+    if not V.all():
+        idx = np.where(V, np.arange(len(sft))[:, None], -1)
+        first = np.maximum.accumulate(idx, axis=0)
+        idx2 = np.where(V, np.arange(len(sft))[:, None], len(sft))
+        last = np.minimum.accumulate(idx2[::-1], axis=0)[::-1]
+        near = np.where(first >= 0, first, last)
+        S = np.take_along_axis(S, np.clip(near, 0, len(sft) - 1), axis=0)
+    P = _running_median_cols(S, chunk, 5)
+    lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
+    C = P - (lo_side[None, :] * (1 - frac) + hi_side[None, :] * frac)
+    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft)
+
+
+def _band_profile(C, half, edge, min_top):
+    """Peak row j (within +-edge of the strip's centre line) of the band's median profile
+    across, its height, the rows (lo, hi) above half height and the fraction of the chord
+    where the band is seen (> 0.3 of its height); None when too faint or broader than the
+    strip (glare, light)."""
+    prof = np.median(C, axis=1)
+    j = int(np.argmax(prof[half - edge: half + edge + 1])) + half - edge
+    top = float(prof[j])
+    if top < min_top:
+        return None
+    lo_, hi_ = j, j
+    while lo_ > 0 and prof[lo_ - 1] > 0.5 * top:
+        lo_ -= 1
+    while hi_ < len(prof) - 1 and prof[hi_ + 1] > 0.5 * top:
+        hi_ += 1
+    if lo_ == 0 or hi_ == len(prof) - 1:
+        return None
+    cov = float((C[j] > 0.3 * top).mean())          # a streak runs along its whole chord
+    return j, top, lo_, hi_, cov
+
+
+def _strip_geometry(Rs):
+    """Strip half width, side width and running-median chunk (px) for a work radius."""
+    return int(round(0.2 * Rs)), max(2, int(round(0.03 * Rs))), max(4, int(round(0.06 * Rs)))
+
+
+def _hough_peaks(acc, ang, dist, min_dist: int, min_angle: int, threshold: float, num: int):
+    """Strongest local maxima of a Hough accumulator (rows: distance, cols: angle) above
+    ``threshold``, greedily at least ``min_dist`` rows or ``min_angle`` columns apart (the
+    angle axis wraps, with the distance's sign flipped): (angles, distances). Like skimage's
+    hough_line_peaks, whose generic peak search is most of this stage's cost."""
+    import cv2
+
+    a32 = np.ascontiguousarray(acc, np.float32)
+    k = np.ones((2 * min_dist + 1, 2 * min_angle + 1), np.uint8)
+    loc = (a32 >= threshold) & (a32 >= cv2.dilate(a32, k, borderType=cv2.BORDER_REPLICATE))
+    ii, jj = np.nonzero(loc)
+    if ii.size == 0:
+        return np.zeros(0), np.zeros(0)
+    order = np.argsort(-a32[ii, jj], kind="stable")
+    n_a, n_d = acc.shape[1], acc.shape[0]
+    keep = []
+    for o in order:
+        i, j = ii[o], jj[o]
+        ok = True
+        for (ki, kj) in keep:
+            dj = abs(j - kj)
+            if dj <= min_angle and abs(i - ki) <= min_dist:
+                ok = False
+                break
+            # the same line seen across the +-90 deg seam: (theta - 180, -rho)
+            if n_a - dj <= min_angle and abs(i - (n_d - 1 - ki)) <= min_dist + 1:
+                ok = False
+                break
+        if ok:
+            keep.append((i, j))
+            if len(keep) >= num:
+                break
+    ki = np.array([k_[0] for k_ in keep]); kj = np.array([k_[1] for k_ in keep])
+    return ang[kj], dist[ki]
+
+
+def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_bands: int = 4):
+    """Candidate specular streaks on ``g`` (a reduced work image): (bands, hough_fill_max).
+
+    Bands are peaks of a Hough transform of the bright low-pass residual, normalised by the chord
+    length (a streak fills its chord), refined on the band's centroid; each band dict holds its
+    angle, offset (px from the centre), width, cover, texture ``ratio`` and whether it is to be
+    ``removed`` (smooth: far less texture for its contrast than the sand elsewhere has).
+    ``texture(lp, r)`` gives the (excess, rel) maps on this grid, called only when there are
+    peaks, from the low pass ``lp`` and its excess ``r`` over ``ref``.
     """
     import cv2
-    from skimage.transform import hough_line, hough_line_peaks
+    from skimage.transform import hough_line
 
     lp = cv2.GaussianBlur(g, (0, 0), max(1.0, 0.008 * Rs))
     r = lp - ref
@@ -258,72 +396,32 @@ def _destreak(g, plate, center, Rs, ref, sand_brighter, details, *, max_bands: i
     mad = 1.4826 * float(np.median(np.abs(rp - med))) + 1e-9
     thr = max(float(np.percentile(rp, 92)), med + 3.0 * mad)
     cand = plate & (r > thr)
-    k = 2                                          # Hough at half the work scale
-    sub = cand[::k, ::k]
     thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
-    acc, ang, dist = hough_line(sub, thetas)
-    cx, cy = center[0] / k, center[1] / k
-    R = Rs / k
+    acc, ang, dist = hough_line(cand, thetas)
+    cx, cy = center
     rho = dist[:, None] - (cx * np.cos(ang) + cy * np.sin(ang))[None, :]
-    chord = 2.0 * np.sqrt(np.clip(R * R - rho * rho, 0, None))
-    fill = np.where(chord > 0.6 * R, acc / np.maximum(chord, 1), 0.0)
-    _, pa, pd = hough_line_peaks(fill, ang, dist, min_distance=max(3, int(0.06 * R)), min_angle=6,
-                                 threshold=0.5, num_peaks=max_bands)
-    details["streak_hough"] = [float(fill.max())]
+    chord = 2.0 * np.sqrt(np.clip(Rs * Rs - rho * rho, 0, None))
+    fill = np.where(chord > 0.6 * Rs, acc / np.maximum(chord, 1), 0.0)
+    if not (fill >= 0.5).any():
+        return [], float(fill.max())
+    pa, pd = _hough_peaks(fill, ang, dist, max(3, int(0.06 * Rs)), 6, 0.5, max_bands)
     if len(pa) == 0:
-        return g
-    # grain-scale texture relative to the light level, above the plate's own
-    hp = g - cv2.GaussianBlur(g, (0, 0), 1.2)
-    lvl = np.abs(lp) + 1e-6
-    tex = np.sqrt(cv2.GaussianBlur(hp * hp, (0, 0), 2.0)) / lvl
-    t_plate = float(np.percentile(tex[::2, ::2][plate[::2, ::2]], 30))
-    excess = np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None))
-    rel = np.abs(r) / lvl
+        return [], float(fill.max())
+    excess, rel = texture(lp, r)
     H, W = g.shape
     g = np.ascontiguousarray(g, np.float32)
-    half = int(round(0.2 * Rs))
-    edge = max(2, int(round(0.03 * Rs)))
-    chunk = max(4, int(round(0.06 * Rs)))       # running median along the band over 5 chunks
-    yy, xx = np.mgrid[:H, :W].astype(np.float32)
-    bands, out = [], g
-    sft = np.arange(-half, half + 1.0)
-    frac = (sft[:, None] + half) / (2.0 * half)
-
-    def strip(a, r0):
-        """Samples of g across (rows: s) and along (cols: t) the line at angle a, offset r0;
-        the running-median profile above the sides' baseline."""
-        nx, ny = np.cos(a), np.sin(a)
-        L = np.sqrt(max(Rs * Rs - r0 * r0, 0.0))
-        t = np.arange(-L, L + 1.0)
-        mx = (center[0] + r0 * nx - t[None, :] * ny + sft[:, None] * nx).astype(np.float32)
-        my = (center[1] + r0 * ny + t[None, :] * nx + sft[:, None] * ny).astype(np.float32)
-        V = cv2.remap(plate.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderValue=0) > 0
-        cols = V[half - edge: half + edge + 1].all(axis=0)        # the band's core on the plate
-        if cols.sum() < 0.5 * len(t):
-            return None
-        S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
-        V = V[:, cols]
-        # off the plate (a streak near the rim): the nearest sample on the plate along s
-        if not V.all():
-            idx = np.where(V, np.arange(len(sft))[:, None], -1)
-            first = np.maximum.accumulate(idx, axis=0)
-            idx2 = np.where(V, np.arange(len(sft))[:, None], len(sft))
-            last = np.minimum.accumulate(idx2[::-1], axis=0)[::-1]
-            near = np.where(first >= 0, first, last)
-            S = np.take_along_axis(S, np.clip(near, 0, len(sft) - 1), axis=0)
-        P = _running_median_cols(S, chunk, 5)
-        lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
-        C = P - (lo_side[None, :] * (1 - frac) + hi_side[None, :] * frac)
-        return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny)
-
+    plate_u8 = plate.astype(np.uint8)
+    half, edge, chunk = _strip_geometry(Rs)
+    yy, xx = np.ogrid[:H, :W]
+    bands = []
     for a, d in zip(pa, pd):
-        r0 = (d - (cx * np.cos(a) + cy * np.sin(a))) * k             # work px from the centre
-        st = strip(a, r0)
+        r0 = d - (cx * np.cos(a) + cy * np.sin(a))
+        st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk)
         if st is None:
             continue
-        # The Hough bin is 1 deg and 2 px: refine the line on the band's centroid along it
+        # The Hough bin is 1 deg and 1 px: refine the line on the band's centroid along it
         # (a streak's profile is a few px wide over a chord of hundreds).
-        C = st["C"]
+        C, sft = st["C"], st["sft"]
         tc = st["t"][st["cols"]]
         core = np.abs(sft) <= 3 * edge
         w_ = np.clip(C[core], 0, None)
@@ -334,101 +432,177 @@ def _destreak(g, plate, center, Rs, ref, sand_brighter, details, *, max_bands: i
         if okc.sum() > 20:
             slope, icpt = np.polyfit(tc[okc], cen[okc], 1)
             a, r0 = a + np.arctan(slope), r0 + icpt
-            st = strip(a, r0) or st
-        C, cols, t = st["C"], st["cols"], st["t"]
-        mx, my, nx, ny = st["mx"], st["my"], st["nx"], st["ny"]
-        prof = np.median(C, axis=1)
-        j = int(np.argmax(prof[half - edge: half + edge + 1])) + half - edge
-        top = float(prof[j])
-        if top < 3.0 * mad:
+            st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk) or st
+        C, cols = st["C"], st["cols"]
+        bp = _band_profile(C, half, edge, 3.0 * mad)
+        if bp is None:
             continue
-        lo_, hi_ = j, j
-        while lo_ > 0 and prof[lo_ - 1] > 0.5 * top:
-            lo_ -= 1
-        while hi_ < len(prof) - 1 and prof[hi_ + 1] > 0.5 * top:
-            hi_ += 1
-        if lo_ == 0 or hi_ == len(prof) - 1:
-            continue                                   # broader than the strip: glare, light
-        cov = float((C[j] > 0.3 * top).mean())          # a streak runs along its whole chord
-        Xs = cv2.remap(excess, mx, my, cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
-        Rs_ = cv2.remap(rel, mx, my, cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
+        j, top, lo_, hi_, cov = bp
+        Xs = cv2.remap(excess, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
+        Rs_ = cv2.remap(rel, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
         ratio = float(np.median(Xs) / max(np.median(Rs_), 1e-9))
-        sd = (xx - center[0]) * nx + (yy - center[1]) * ny - r0
+        sd = (xx - cx) * st["nx"] + (yy - cy) * st["ny"] - r0
+        off_band = ~((sd > lo_ - half - edge) & (sd < hi_ - half + edge))
         bands.append(dict(angle_deg=float(np.rad2deg(a)), offset_over_a=float((r0 + j - half) / Rs),
                           width_over_a=float((hi_ - lo_ + 1) / Rs), contrast=top, cover=cov,
-                          ratio=ratio, _C=C, _cols=cols, _t=t, _L=st["L"], _sd=sd, _core=(lo_, hi_),
-                          _n=(nx, ny)))
+                          ratio=ratio, _a=a, _r0=r0, _off=off_band))
     if not bands:
-        return g
+        return [], float(fill.max())
     # reference: the texture ratio of the bright candidates off every band (sand, if bright)
     off = cand.copy()
     for b in bands:
-        lo_, hi_ = b["_core"]
-        off &= ~((b["_sd"] > lo_ - half - edge) & (b["_sd"] < hi_ - half + edge))
+        off &= b.pop("_off")
     ref_pix = off if sand_brighter else plate & (r < 2 * med - thr)
     rest = float(np.percentile(excess[ref_pix] / np.maximum(rel[ref_pix], 1e-9), 70)) \
         if ref_pix.sum() > 50 else 0.0
-    found = []
-    out = g.copy()
     for b in bands:
         # Smooth: far less texture for its contrast than the sand has (or, when the sand shows
         # no texture to compare with, hardly any texture at all).
-        smooth = b["ratio"] < (0.4 * rest if rest > 0.05 else 0.02)
+        b["smooth"] = bool(b["ratio"] < (0.4 * rest if rest > 0.05 else 0.02))
         b["reference_ratio"] = rest
-        b["removed"] = bool(smooth and b["cover"] > 0.6)
-        found.append({kk: float(v) for kk, v in b.items() if not kk.startswith("_")})
-        if not b["removed"]:
+        b["removed"] = bool(b["smooth"] and b["cover"] > 0.6)
+    return bands, float(fill.max())
+
+
+def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None,
+              max_bands: int = 4):
+    """Remove specular streaks (reflected tube lights, a window edge) from the work image ``g``.
+
+    A streak is a long, straight, bright band across the plate, smooth (no grain texture) and
+    usually off-centre; sand lines of a circular plate are radial or circular and grainy, and the
+    straight lines of square plates are grainy too, so smoothness is what condemns a band. The
+    bands are found and judged at half the work scale (``_find_streaks``: a streak is >= 0.01 a
+    wide and hundreds of px long, and this is most of the cost); a smooth band's running-median
+    profile across it is then taken at the work scale and subtracted, so the sand that crosses it
+    survives and the plate beside it is not mistaken for dark sand.
+    ``ref_h``: the plate's smooth light level on the half grid. Returns the corrected image
+    (or ``g`` itself).
+    """
+    import cv2
+
+    # pyrDown: half size, pixel (x, y) -> (x / 2, y / 2), smoothed before decimation
+    gh = cv2.pyrDown(np.ascontiguousarray(g, np.float32))
+    ph = plate[::2, ::2]
+    hh = min(gh.shape[0], ph.shape[0], ref_h.shape[0])
+    wh = min(gh.shape[1], ph.shape[1], ref_h.shape[1])
+
+    def texture(lp, r):
+        """Grain-scale texture relative to the light level (``lp``, the half-scale low pass),
+        above the plate's own, and the low-pass contrast ``r``. The high-pass is taken at the
+        work scale (grains are 1-2 px there; at half scale a brushed or rubber texture looks
+        like grain), its energy then averaged on the half grid."""
+        h_ = _grain_highpass(g) if hp is None else hp
+        e2 = cv2.GaussianBlur(cv2.pyrDown(h_ * h_), (0, 0), 0.87)[:hh, :wh]
+        lvl = np.abs(lp) + 1e-6
+        tex = np.sqrt(np.clip(e2, 0, None)) / lvl
+        t_plate = float(_pct(tex, ph[:hh, :wh], 30))
+        excess = np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None)).astype(np.float32)
+        return excess, (np.abs(r) / lvl).astype(np.float32)
+
+    bands, fmax = _find_streaks(gh[:hh, :wh], ph[:hh, :wh], (center[0] / 2, center[1] / 2),
+                                Rs / 2, ref_h[:hh, :wh], sand_brighter, texture,
+                                max_bands=max_bands)
+    details["streak_hough"] = [fmax]
+    todo = []
+    if any(b["smooth"] for b in bands):
+        g = np.ascontiguousarray(g, np.float32)
+        plate_u8 = plate.astype(np.uint8)
+        half, edge, chunk = _strip_geometry(Rs)
+    for b in bands:
+        if not b["smooth"]:
             continue
-        C, cols, t, sd = b["_C"], b["_cols"], b["_t"], b["_sd"]
-        nx, ny = b["_n"]
-        # back to the image: every pixel of the strip takes its (s, t) sample of C
+        # A smooth band: its profile (peak, width, cover along the chord) at the work scale,
+        # where the correction is taken.
+        st = _strip(g, plate_u8, center, Rs, b["_a"], 2.0 * b["_r0"], half, edge, chunk)
+        bp = None if st is None else _band_profile(st["C"], half, edge, 0.0)
+        if bp is None:
+            b["removed"] = False
+            continue
+        j, top, lo_, hi_, cov = bp
+        b.update(offset_over_a=float((2.0 * b["_r0"] + j - half) / Rs),
+                 width_over_a=float((hi_ - lo_ + 1) / Rs), cover=cov, removed=bool(cov > 0.6))
+        if b["removed"]:
+            todo.append((b, st))
+    found = [{kk: float(v) for kk, v in b.items() if not kk.startswith("_")} for b in bands]
+    if found:
+        details["streaks"] = found
+    if not todo:
+        return g
+    H, W = g.shape
+    yy, xx = np.ogrid[:H, :W]
+    xx = xx.astype(np.float32) - np.float32(center[0])
+    yy = yy.astype(np.float32) - np.float32(center[1])
+    out = g.copy()
+    for b, st in todo:
+        C, cols, t, nx, ny = st["C"], st["cols"], st["t"], st["nx"], st["ny"]
+        # only the pixels of the strip: every one takes its (s, t) sample of C
+        sd = xx * np.float32(nx) + yy * np.float32(ny) - np.float32(2.0 * b["_r0"])
+        ys, xs = np.nonzero(np.abs(sd) < half)
+        if ys.size == 0:
+            continue
+        s_pix = sd[ys, xs]
         tt = np.full(len(t), np.nan)
         tt[cols] = np.arange(cols.sum())
         tt = np.interp(np.arange(len(t)), np.nonzero(cols)[0], tt[cols])   # fill plate gaps
-        tpos = -(xx - center[0]) * ny + (yy - center[1]) * nx + b["_L"]
-        mapx = np.interp(tpos.ravel(), np.arange(len(t)), tt).reshape(H, W).astype(np.float32)
-        mapy = (sd + half).astype(np.float32)
+        tpos = -xx[0, xs] * ny + yy[ys, 0] * nx + st["L"]
+        n = ys.size
+        npad = -(-n // 1024) * 1024                 # remap maps: < 32767 columns, so 2-D
+        mapx = np.zeros(npad, np.float32)
+        mapy = np.zeros(npad, np.float32)
+        mapx[:n] = np.interp(tpos, np.arange(len(t)), tt)
+        mapy[:n] = s_pix + half
         # Crossing streaks add up, and so do their corrections (each band's running median
         # ignores the short stretch where another crosses it).
-        inside = np.abs(sd) < half
-        corr = cv2.remap(C.astype(np.float32), mapx, mapy, cv2.INTER_LINEAR, borderValue=0)
-        out = np.where(inside, out - corr, out)
-    details["streaks"] = found
+        corr = cv2.remap(C.astype(np.float32), mapx.reshape(-1, 1024), mapy.reshape(-1, 1024),
+                         cv2.INTER_LINEAR, borderValue=0)
+        out[ys, xs] -= corr.ravel()[:n]
     return out
 
 
-def _suppress_smooth_highlights(dens, excess, plate, sigma_d, details):
+def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     """Damp density that lacks grain texture: glare and specular streaks are bright but smooth.
 
     Sand shows texture in proportion to its brightness excess, a highlight barely any. The
     reference is the texture ratio of the better-textured part of this plate's candidate sand
     (a streak can outshine all the sand, so the brightest pixels are no reference), so sand
-    that is smooth everywhere (a soft renderer, defocus) is left alone.
+    that is smooth everywhere (a soft renderer, defocus) is left alone. The damping factor is
+    computed at half scale (``excess_h`` from :func:`_texture_excess`): it is dilated and
+    blurred over >= 0.04 a anyway.
     """
     import cv2
 
-    hi = float(np.percentile(dens[plate], 99.5))
-    cand = plate & (dens > 0.2 * hi)
+    h, w = excess_h.shape
+    dh = dens[:2 * h:2, :2 * w:2]
+    ph = plate[:2 * h:2, :2 * w:2]
+    hi = float(_pct(dh, ph, 99.5, 2))
+    cand = ph & (dh > 0.2 * hi)
     if hi <= 0 or cand.sum() < 50:
         return dens
-    ratio = excess / np.maximum(dens, 1e-6)
-    rho = float(np.percentile(ratio[cand], 70))
+    ratio = excess_h / np.maximum(dh, 1e-6)
+    rho = float(_pct(ratio, cand, 70, 2))
     details["texture_ratio"] = rho
     if rho <= 1e-3:
         return dens
     f = np.clip((ratio / rho - 0.15) / 0.25, 0.0, 1.0)
     # Faint density (noise level) is not judged: its ratio is meaningless.
-    dp = dens[::2, ::2][plate[::2, ::2]]
+    dp = dh[ph]
     med = float(np.median(dp))
     mad = 1.4826 * float(np.median(np.abs(dp - med)))
-    f = np.where(dens > med + 3.0 * mad, f, 1.0).astype(np.float32)
+    f = np.where(dh > med + 3.0 * mad, f, 1.0).astype(np.float32)
     details["smooth_fraction"] = float(np.mean(f[cand] < 0.5))
+    if details["smooth_fraction"] == 0.0 and f.min() >= 1.0:
+        return dens
     # A dense (even saturated) band is smooth inside but grainy at its edges: textured sand
     # within ~ a wide line's half width vouches for its neighbours. A streak's smooth interior
     # is out of reach unless sand crosses it.
-    k = max(3, int(round(0.04 * details["work_radius_px"])) * 2 + 1)
+    k = max(3, int(round(0.02 * details["work_radius_px"])) * 2 + 1)
     f = cv2.dilate(f, np.ones((k, k), np.uint8))   # a square kernel is separable: fast
-    f = cv2.GaussianBlur(f, (0, 0), sigma_d)
+    f = cv2.GaussianBlur(f, (0, 0), 0.5 * sigma_d)
+    H, W = dens.shape
+    f = cv2.resize(f, (2 * w, 2 * h), interpolation=cv2.INTER_LINEAR)
+    if f.shape != dens.shape:
+        f = np.pad(f, ((0, max(0, H - f.shape[0])), (0, max(0, W - f.shape[1]))),
+                   mode="edge")[:H, :W]
     return dens * f
 
 
@@ -475,8 +649,12 @@ def _polarity_features(dens, plate, center, Rs) -> dict:
 def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
     """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
     H, W = dens.shape
-    yy, xx = np.ogrid[:H, :W]
-    r = np.hypot(xx - center[0], yy - center[1]) / R
+    # rows/cols of the annulus only, every second one (a ring 0.005 a wide still holds hundreds)
+    y0, y1 = max(0, int(center[1] - r1 * R)), min(H, int(center[1] + r1 * R) + 2)
+    x0, x1 = max(0, int(center[0] - r1 * R)), min(W, int(center[0] + r1 * R) + 2)
+    dens = dens[y0:y1:2, x0:x1:2]
+    yy, xx = np.ogrid[y0:y1:2, x0:x1:2]
+    r = np.hypot((xx - center[0]).astype(np.float32), (yy - center[1]).astype(np.float32)) / R
     sel = (r >= r0) & (r < r1)
     k = ((r[sel] - r0) / step).astype(np.int64)
     nb = int(round((r1 - r0) / step))
@@ -536,15 +714,16 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     # --- background and brightness polarity
     b = max(4, int(round(0.05 * Rs)))           # block ~ 0.05 a: wider than most sand lines
     lo, med, hi = _block_percentiles(g, plate, b, (0.15, 0.5, 0.85))
-    med_up = _fill_smooth_upsample(med, b, g.shape)
+    med_h = _fill_smooth_upsample(med, b, g.shape, step=2)
     fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
     sub = plate[::2, ::2]
-    res0 = (fine - med_up)[::2, ::2][sub]
+    res0 = (fine[::2, ::2] - med_h)[::2, ::2][sub[::2, ::2]]     # every 4th pixel
     p = np.percentile(res0, [0.5, 50.0, 99.5])
     tail_skew = float((p[2] + p[0] - 2 * p[1]) / max(p[2] - p[0], 1e-9))
     # Grains are small dots: at grain scale they skew the high-pass toward their side, while
     # glare, streaks, light gradients (smooth) and brushed or rubber textures (symmetric) do not.
-    hp = (g - cv2.GaussianBlur(g, (0, 0), 2.0))[::2, ::2][sub]
+    # (sampled on the half grid: a 2-px blur of g there is pyrDown's ~1 px and 0.87 more)
+    hp = (g[::2, ::2] - cv2.GaussianBlur(cv2.pyrDown(g), (0, 0), 0.87))[::2, ::2][sub[::2, ::2]]
     q = np.percentile(hp, [0.5, 50.0, 99.5])
     grain_skew = float((q[2] + q[0] - 2 * q[1]) / max(q[2] - q[0], 1e-9))
     if sand_brighter is None:
@@ -555,12 +734,63 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     # Specular streaks out first: the background cannot follow a band this narrow.
     from scipy import ndimage
     medf = np.where(np.isfinite(med), med, np.nanmedian(med))
-    ref = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape)
-    g2 = _destreak(g, plate, (cxs, cys), Rs, ref, sand_brighter, details)
+    ref_h = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape,
+                                  step=2)
+    hp_g = _grain_highpass(g)
+    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, hp=hp_g)
     if g2 is not g:
+        hp_g = None
         g = g2.astype(np.float32)
         lo, med, hi = _block_percentiles(g, plate, b, (0.15, 0.5, 0.85))
         fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
+    sign = 1.0 if sand_brighter else -1.0
+
+    def density_for(bg):
+        """Density (blurred residual above the noise, smooth highlights damped) for a
+        background: (dens, floor, top, contrast, noise)."""
+        # --- residual relative to the light level
+        level = float(_pct(bg, plate, 50, 4))
+        scale = np.maximum(bg, 0.0) + 0.5 * abs(level) + 1e-6
+        resid = sign * (fine - bg) / scale
+        # Noise floor from the side of the histogram that has no sand.
+        rp = resid[::3, ::3][plate[::3, ::3]]
+        q10, q30 = (float(v) for v in np.percentile(rp, [10, 30]))   # floats: keep float32 maps
+        noise = max(float(q30 - q10) / 0.77, 1e-6)  # (z30 - z10) of a normal = 0.77 sigma
+        details["noise_rel"] = noise
+
+        # --- density: blurred positive residual, normalised by its high percentile
+        grains = np.clip(resid - q30, 0, None)
+        frac_grain = float(np.mean(rp - q30 > 4 * noise))
+        sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
+        dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
+        excess = _texture_excess(g, scale, plate, sigma_d, hp=hp_g)
+        dens = _suppress_smooth_highlights(dens, excess, plate, sigma_d, details)
+        floor, top = (float(v) for v in _pct(dens, plate, [20, 99.5]))
+        details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
+        # Sand lies on one side of the background; noise, texture and JPEG on both. The mirror
+        # image of the density (the other side) is what no sand looks like.
+        med = float(np.median(rp))
+        # (at half scale: a ratio of high percentiles of blurred maps)
+        rh, ph = resid[::2, ::2], plate[::2, ::2]
+        mirror = cv2.GaussianBlur(np.clip(med - rh, 0, None), (0, 0), 0.5 * sigma_d)
+        side = cv2.GaussianBlur(np.clip(rh - med, 0, None), (0, 0), 0.5 * sigma_d)
+        contrast = float(_pct(side, ph, 99.5, 2) / max(_pct(mirror, ph, 99.5, 2), 1e-9))
+        details["contrast"] = contrast
+        return dens, floor, top, contrast, noise
+
+    def finish(dens, floor, top):
+        """Normalised density (0 off the plate), Otsu threshold and mask."""
+        from skimage.filters import threshold_otsu
+
+        dens = np.clip((dens - floor) / max(top - floor, 1e-9), 0.0, 1.0).astype(np.float32)
+        # Sand against the rim (clamped edges) lies in the rim margin: keep its radial profile.
+        details["rim_profile"] = _rim_profile(dens, (cxs, cys), Rs)
+        dens[~plate] = 0.0
+        # --- mask: Otsu on the density, kept within sane bounds
+        t = float(np.clip(threshold_otsu(dens[::2, ::2][plate[::2, ::2]]), 0.15, 0.6))
+        details["threshold"] = t
+        return dens, t, (dens > t) & plate
+
     for variant in ("median", "minmax"):
         # A few blocks can be all sand (dense bands, mounds). First such blocks (outliers toward
         # the sand's side from their neighbours' median) take that median, which leaves smooth glare
@@ -575,56 +805,20 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
             filled = ndimage.maximum_filter(np.where(np.isfinite(grid), grid, -np.inf), size=3)
         filled[~np.isfinite(filled)] = np.nan
         bg = _fill_smooth_upsample(filled, b, g.shape, smooth_blocks=1.5)
-
-        # --- residual relative to the light level
-        sign = 1.0 if sand_brighter else -1.0
-        level = float(np.median(bg[plate]))
-        scale = np.maximum(bg, 0.0) + 0.5 * abs(level) + 1e-6
-        resid = sign * (fine - bg) / scale
-        # Noise floor from the side of the histogram that has no sand.
-        rp = resid[plate]
-        q10, q30 = np.percentile(rp, [10, 30])
-        noise = max(float(q30 - q10) / 0.77, 1e-6)  # (z30 - z10) of a normal = 0.77 sigma
-        details["noise_rel"] = noise
-
-        # --- density: blurred positive residual, normalised by its high percentile
-        grains = np.clip(resid - q30, 0, None)
-        frac_grain = float(np.mean(rp - q30 > 4 * noise))
-        sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
-        dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
-        excess = _texture_excess(g, scale, plate, sigma_d)
-        dens = _suppress_smooth_highlights(dens, excess, plate, sigma_d, details)
-        dp = dens[plate]
-        top = float(np.percentile(dp, 99.5))
-        floor = float(np.percentile(dp, 20))
-        details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
-        # Sand lies on one side of the background; noise, texture and JPEG on both. The mirror
-        # image of the density (the other side) is what no sand looks like.
-        med = float(np.median(rp))
-        mirror = cv2.GaussianBlur(np.clip(med - resid, 0, None), (0, 0), sigma_d)
-        side = cv2.GaussianBlur(np.clip(resid - med, 0, None), (0, 0), sigma_d)
-        contrast = float(np.percentile(side[plate], 99.5) / max(np.percentile(mirror[plate], 99.5), 1e-9))
-        details["contrast"] = contrast
+        dens, floor, top, contrast, _ = density_for(bg)
         details["background"] = variant
         if top > 0 and contrast >= 1.3:
             break
     if top <= 0 or contrast < 1.3:
         return _empty(H, W, plate_full, "no sand found on the plate (no contrast above the noise)",
                       details, wants_color=img.ndim == 2)
-    dens = np.clip((dens - floor) / max(top - floor, 1e-9), 0.0, 1.0).astype(np.float32)
-    # Sand against the rim (clamped edges) lies in the rim margin: keep its radial profile.
-    details["rim_profile"] = _rim_profile(dens, (cxs, cys), Rs)
-    dens[~plate] = 0.0
-
-    # --- mask: Otsu on the density, kept within sane bounds
-    from skimage.filters import threshold_otsu
-    t = float(np.clip(threshold_otsu(dens[plate]), 0.15, 0.6))
-    mask = (dens > t) & plate
+    dens, t, mask = finish(dens, floor, top)
     min_area = max(4, int(round((0.01 * Rs) ** 2 * np.pi)))
-    details["threshold"] = t
 
     # --- particle polarity from the shape of the sand
-    compact, half_w, n_comp = _components_shape(mask, min_area)
+    # (on the half grid: areas and widths of mounds and lines >= 0.01 a, 3 px there)
+    compact, half_w, n_comp = _components_shape(mask[::2, ::2], max(1, min_area // 4))
+    half_w *= 2.0
     coverage = float(mask.sum() / n_plate)
     width_over_a = 2.0 * half_w / Rs
     details.update(compactness=compact, width_over_a=width_over_a, n_components=n_comp)
@@ -638,13 +832,31 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         #   m >= 1 mode) stays clean;
         # - a radial pattern (m = 0): the centre is an antinode, powder heaps a mound there,
         #   sand leaves it bare (unless a bolt holds the plate there: the shape test below).
+        #   Rays that are almost nowhere continuous (< 0.06) mean no diameter at all: mounds,
+        #   whatever the centre shows (a centre bolt or clamp is bright on either kind).
         if feats["angular_fraction"] > 0.05:
-            physics_says = feats["ray_continuity"] < 0.10 and feats["centre_ratio"] < 1.5
+            rc = feats["ray_continuity"]
+            physics_says = (rc < 0.08 and feats["centre_ratio"] < 1.5) or rc < 0.06
         else:
             physics_says = feats["centre_ratio"] > 1.0
         # ... and the shape agrees: mounds are compact or wide, nodal lines thin.
-        particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.05) \
+        particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.055) \
             else "nodes"
+    if particles == "antinodes":
+        # Powder mounds are wide (up to ~0.3 a): the block background above rides up on them.
+        # Here the background is the plate's lower (upper, for dark powder) envelope over
+        # ~0.35 a (a grey opening of the block grid), which light gradients and vignetting
+        # still pass, so the mounds come out whole and the bare nodal bands between them flat.
+        k = max(3, int(round(0.35 * Rs / b)) | 1)
+        okf = np.isfinite(filled)
+        ff = np.where(okf, filled, np.nanmedian(filled))
+        env = (ndimage.grey_opening if sand_brighter else ndimage.grey_closing)(ff, size=k)
+        bg = _fill_smooth_upsample(np.where(okf, env, np.nan), b, g.shape, smooth_blocks=1.5)
+        d2, f2, t2, c2, _ = density_for(bg)
+        if t2 > 0 and c2 >= 1.3:
+            dens, t, mask = finish(d2, f2, t2)
+            coverage = float(mask.sum() / n_plate)
+            details["background"] = "envelope"
 
     # --- back to the top view's size
     if s < 1.0:

@@ -83,11 +83,11 @@ def test_coloured_sand_of_the_plate_brightness_needs_colour():
 @pytest.mark.parametrize("model,m,n", [
     ("clamped-membrane", 1, 2),
     pytest.param("clamped-membrane", 0, 2, marks=pytest.mark.xfail(strict=True, reason=(
-        "open: the wide central powder mound of an m = 0 mode is taken into the background, "
-        "so the centre test cannot see it"))),
+        "open: polarity is decided on the block background, which takes in the wide central "
+        "powder mound of an m = 0 mode, so the centre test cannot see it"))),
     pytest.param("free-plate", 2, 1, marks=pytest.mark.xfail(strict=True, reason=(
-        "open: wide powder mounds are partly taken into the background (coverage 4 %), so the "
-        "shape test vetoes what the physics test (mounds alternate along the rays) finds"))),
+        "open: polarity is decided on the block background, which partly takes in wide powder "
+        "mounds (coverage 4 %), so the shape test vetoes what the physics test finds"))),
     ("clamped-plate", 3, 2)])
 def test_polarity_nodes_and_antinodes(model, m, n):
     nodes = segment(*sand_top_view(model, m, n, 12.0, size=400, seed=9)[:3])
@@ -95,6 +95,26 @@ def test_polarity_nodes_and_antinodes(model, m, n):
                                   n_grains=60000, seed=9)[:3])
     assert nodes.particles == "nodes"
     assert anti.particles == "antinodes"
+
+
+@pytest.mark.parametrize("model,m,n", [("free-plate", 2, 1), ("clamped-plate", 3, 2),
+                                     ("clamped-membrane", 1, 2)])
+def test_powder_mounds_come_out_whole(model, m, n):
+    # Powder mounds are up to ~0.3 a wide: the background must not ride up on them. Density on
+    # the mound cores (|u| > 0.7 max) high, on the nodal bands between them (|u| < 0.1) low.
+    img, c, R, truth = sand_top_view(model, m, n, 12.0, size=400, particles="antinodes",
+                                     n_grains=60000, seed=9)
+    sm = segment(img, c, R, particles="antinodes")
+    H, W = img.shape[:2]
+    yy, xx = np.mgrid[:H, :W]
+    x, y = (xx - c[0]) / R, (yy - c[1]) / R
+    r = np.hypot(x, y)
+    u = np.abs(physics.mode_shape(truth["mode"], np.minimum(r, 1.0), np.arctan2(y, x), 12.0))
+    u /= u[r < 0.97].max()
+    mounds, bands = sm.plate_mask & (u > 0.7), sm.plate_mask & (u < 0.1)
+    assert sm.density[mounds].mean() > 0.4
+    assert sm.density[bands].mean() < 0.06
+    assert sm.details["background"] == "envelope"
 
 
 def test_empty_plate_is_falsy_with_a_reason():
