@@ -15,8 +15,11 @@ the clamped membrane / simply supported plate read in each other's convention: t
 their nodal radii), counts rate (m and the identified mode's number of interior circles,
 model-free), model rate, median |radius error| (over a, when the counts
 agree) and |angle error| (deg), the confident-wrong rate (wrong answers whose confidence is at
-least the 5th percentile of the right ones'), statuses and the median analysis time. Nothing
-is tuned here; it only measures. Renders go to memory, never to the repository.
+least the 5th percentile of the right ones'), statuses and the median analysis time; pooled
+over the single-mode groups: the same confident-wrong rate and the reliability (exact rate per
+confidence bin). Nothing is tuned here; it only measures. Renders go to memory, never to the
+repository. identify's factors and thresholds were chosen at --seed 0; --seed 1 and 2 are
+the held-out sets quoted in docs/analysis.md.
 """
 from __future__ import annotations
 
@@ -117,6 +120,26 @@ def summarise(name, rows):
     return out
 
 
+CONF_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 0.9, 1.0)
+
+
+def pooled(rows):
+    """Over single-mode rows: exact rate, confident-wrong rate and reliability per confidence bin."""
+    ex = np.array([r["exact"] for r in rows], bool)
+    conf = np.array([r["conf"] for r in rows])
+    out = {"n": len(rows), "exact_mn": float(ex.mean()) if len(ex) else None}
+    if ex.any() and (~ex).any():
+        t = float(np.percentile(conf[ex], 5))
+        out.update(conf_5pct_right=t, confident_wrong=float(np.mean(conf[~ex] >= t)),
+                   wrong_at_0_8=float(np.mean(conf[~ex] >= 0.8)))
+    rel = {}
+    for lo, hi in zip(CONF_BINS[:-1], CONF_BINS[1:]):
+        sel = (conf >= lo) & ((conf < hi) if hi < 1.0 else (conf <= hi))
+        rel[f"{lo:.1f}-{hi:.1f}"] = [round(float(ex[sel].mean()), 3) if sel.any() else None, int(sel.sum())]
+    out["reliability"] = rel   # bin -> [exact rate, count]
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=12, help="renders per group")
@@ -126,9 +149,12 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     size = tuple(int(v) for v in a.size.lower().split("x"))
-    results = []
+    results, single = [], []
     for g in a.groups.split(","):
-        s = summarise(g, run_group(g, a.n, size, a.seed))
+        rows = run_group(g, a.n, size, a.seed)
+        if g != "superpos":
+            single += rows
+        s = summarise(g, rows)
         results.append(s)
         if not a.json:
             keys = [k for k in s if k not in ("group", "wrong")]
@@ -136,6 +162,12 @@ def main(argv=None):
                                         for k in keys), flush=True)
             for w in s["wrong"]:
                 print(f"    {w}")
+    if single:
+        pool = {"group": "pooled single-mode", **pooled(single)}
+        results.append(pool)
+        if not a.json:
+            print("[pooled] " + ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
+                                          for k, v in pool.items() if k != "group"))
     if a.json:
         print(json.dumps(results, indent=1))
     return 0

@@ -68,6 +68,13 @@ PATTERN_MIN = 0.05
 #: confidence x M_OVERRULED_FACTOR.
 M_OVERRULED_MARGIN, M_OVERRULED_FACTOR = 0.3, 0.4
 PATTERN_WEIGHT = 0.0
+#: Two modes explaining the sand better than the best one by this correlation gain:
+#: not_a_single_mode (verify.two_mode_fit; threshold chosen on 240 renders, checked on 200
+#: held-out ones: 3 % of right answers flagged, 45 % of superpositions that were 'ok').
+TWO_MODE_GAIN = 0.06
+
+#: Width (plate radii) of the band in which geometry reports rim-band ridges.
+RIM_BAND_WIDTH = 0.03
 
 #: Largest log-evidence lead of "no nodal diameter" (m = 0) over the best m >= 1.
 M0_MAX_GAIN = 2.0
@@ -87,6 +94,9 @@ class Measurement:
     radii_over_a, radii_std_over_a, coverage (0..1 of the circumference seen), ellipticity,
     strength: one entry per interior nodal circle (any order; sorted here);
     rim_is_nodal: True / False / None (unknown) or a probability in [0, 1];
+    rim_band_over_a: ridges just inside the rim that geometry took for the rim's own sand band
+    (details["rim_band_circles_over_a"]); on a free edge they are its outermost nodal circle
+    (~0.93-0.96 a), so identify scores both readings;
     centre_blob: sand in the dead centre (True / False / None);
     clamp_ring: a clamp ring (or hoop) round the rim: True / False / None (unknown) or the
     probability that one is there (``ring.clamp_ring_evidence``);
@@ -106,6 +116,7 @@ class Measurement:
     clamp_ring: bool | float | None = None
     angular_purity: float | None = None
     particles: str | None = "nodes"
+    rim_band_over_a: np.ndarray | None = None
 
     def __post_init__(self):
         r = np.atleast_1d(np.asarray(self.radii_over_a, dtype=float)).ravel()
@@ -125,6 +136,11 @@ class Measurement:
                 raise ValueError(f"{name}: values must be finite and >= 0")
             setattr(self, name, v[order])
 
+        band = np.atleast_1d(np.asarray([] if self.rim_band_over_a is None else self.rim_band_over_a,
+                                        dtype=float)).ravel()
+        if np.any(~np.isfinite(band)) or np.any((band <= 0) | (band >= 1.2)):
+            raise ValueError(f"rim_band_over_a: values must be finite and in (0, 1.2), got {band.tolist()}")
+        self.rim_band_over_a = np.sort(band)
         per_circle("radii_std_over_a", 0.0)
         per_circle("coverage", 1.0)
         per_circle("ellipticity", 0.0)
@@ -201,7 +217,10 @@ class Measurement:
                    centre_blob=getattr(geom, "centre_blob", None),
                    clamp_ring=getattr(geom, "clamp_ring", None),
                    angular_purity=getattr(geom, "angular_purity", None),
-                   particles=getattr(geom, "particles", "nodes"))
+                   particles=getattr(geom, "particles", "nodes"),
+                   rim_band_over_a=[float(v) for v in ((getattr(geom, "details", None) or {})
+                                                       .get("rim_band_circles_over_a") or [])
+                                    if v is not None and 0 < float(v) < 1.2])
 
 
 @dataclass
@@ -240,6 +259,7 @@ class Identification:
     best_guess: dict | None = None
     pattern_score: float | None = None
     pattern_phi_deg: float | None = None
+    two_mode: dict | None = None
 
     def __bool__(self) -> bool:
         return self.status == STATUS_OK
@@ -253,7 +273,7 @@ class Identification:
                 "extra": list(self.extra), "max_z": self.max_z, "fit_factor": self.fit_factor,
                 "label_posterior": self.label_posterior, "best_guess": self.best_guess,
                 "pattern_score": self.pattern_score, "pattern_phi_deg": self.pattern_phi_deg,
-                "reason": self.reason}
+                "two_mode": self.two_mode, "reason": self.reason}
 
 
 # ------------------------------------------------------------------------------ hypotheses
@@ -421,6 +441,26 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
     return out
 
 
+def _with_rim_band(meas: Measurement) -> Measurement:
+    """The rim-band ridges as ordinary measured circles: a nodal-rim hypothesis takes a circle
+    beyond 0.93 a as cheap clutter (the rim's sand), a free-edge one may match it as its
+    outermost nodal circle. The rim cue came partly from that same sand, so it counts half."""
+    import dataclasses
+
+    band = meas.rim_band_over_a
+    med = lambda v, d: float(np.median(v)) if len(v) else d      # noqa: E731
+    rim = meas.rim_is_nodal
+    if rim is not None and float(rim) > 0.5:
+        rim = 0.5 + 0.5 * (float(rim) - 0.5)
+    return dataclasses.replace(
+        meas, radii_over_a=np.concatenate([meas.radii_over_a, band]),
+        radii_std_over_a=np.concatenate([meas.radii_std_over_a, np.full(len(band), 0.01)]),
+        coverage=np.concatenate([meas.coverage, np.full(len(band), med(meas.coverage, 0.8))]),
+        ellipticity=np.concatenate([meas.ellipticity, np.zeros(len(band))]),
+        strength=np.concatenate([meas.strength, np.full(len(band), med(meas.strength, 1.0))]),
+        rim_is_nodal=rim)
+
+
 def _apply_verifier(verifier, tab: _Table, log_post: np.ndarray, n_verify: int, weight: float):
     """Add the image's word on the leading hypotheses: ``verifier([(model, m, n, hub), ...])``
     returns [(score, phi_deg)] (verify.pattern_scores: correlation of the predicted nodal
@@ -452,7 +492,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
              radius_floor_over_a: float = 0.007, m_sharpness: float = 15.0, m_floor: float = 0.002,
              n_alternatives: int = 3, max_ellipticity: float = 0.15,
              min_angular_purity: float = 0.2, max_z: float = 5.0, verifier=None,
-             n_verify: int = 3, pattern_weight: float = PATTERN_WEIGHT) -> Identification:
+             n_verify: int = 3, pattern_weight: float = PATTERN_WEIGHT, two_mode=None,
+             two_mode_gain: float = TWO_MODE_GAIN) -> Identification:
     """Posterior over (model, m, n) from a :class:`Measurement` (or anything with the
     attributes of ``geometry.NodalGeometry``).
 
@@ -465,6 +506,12 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     ``not_a_single_mode`` when the best hypothesis still leaves a radius more than ``max_z`` sigma off, leaves two strong circles
     unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity`` or the angular
     purity falls below ``min_angular_purity``.
+
+    verifier: ``[(model, m, n, hub)] -> [(score, phi_deg)]`` (verify.pattern_scores), the
+    image's word on the leading labels; two_mode: ``((model, m, n, hub), phi_deg) -> fit``
+    with ``fit.gain`` (verify.two_mode_fit): a best label whose pattern two modes explain
+    better by >= ``two_mode_gain`` (correlation) is not_a_single_mode; a smaller gain lowers
+    the confidence.
     """
     meas = measurement if isinstance(measurement, Measurement) else Measurement.from_geometry(measurement)
     models = tuple(models)
@@ -477,8 +524,11 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if model_prior:
         prior.update({str(k): float(v) for k, v in model_prior.items()})
     counted_m = meas.counted_m
+    raw_circles = meas.n_circles
+    if meas.rim_band_over_a is not None and len(meas.rim_band_over_a):
+        meas = _with_rim_band(meas)
     base = Identification(status=STATUS_NO_PATTERN, nodal_diameters=counted_m,
-                          nodal_circles=meas.n_circles)
+                          nodal_circles=raw_circles)
     if counted_m is None and meas.n_circles == 0:
         base.reason = "no nodal diameters or circles were measured"
         return base
@@ -506,6 +556,12 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # a nodal circle of the centre-held plate's convention.
     held = (np.array(tab.model) == "centre-held-plate")[:, None] & (r[None, :] < 0.2)
     extra = np.log(np.where((nodal_rim[:, None] & (r[None, :] > 0.93)) | held, 0.5, clutter[None, :]))
+    # A rim-band ridge (geometry: RIM_BAND_OVER_A = 0.935-0.965 a) read as a nodal rim's sand is
+    # a density over that band, comparable with a matched circle's Gaussian density.
+    band = np.zeros(J, bool)
+    if meas.rim_band_over_a is not None and len(meas.rim_band_over_a):
+        band = np.isin(r, meas.rim_band_over_a)
+    extra = extra + np.where(nodal_rim[:, None] & band[None, :], math.log(1.0 / RIM_BAND_WIDTH), 0.0)
     radii_ll, ptr = _assign(match, miss, extra)
 
     m_ll = meas.m_log_evidence(int(max_m), m_sharpness, m_floor)
@@ -577,14 +633,24 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         others = [v for k, v in meas.m_scores.items() if k != best_m]
         if others and meas.m_scores.get(best_m, 0.0) < max(others) - M_OVERRULED_MARGIN:
             fit *= M_OVERRULED_FACTOR
+    two = None
+    if two_mode is not None:
+        two = two_mode((best_model, best_m, best_n, tab.hub[best_i]), pattern_phi)
+        # A second mode that explains part of the sand: the closer to the threshold, the less
+        # the single label is worth (x0.5 at the threshold, then not_a_single_mode below).
+        fit *= 1.0 - 0.5 * min(1.0, max(0.0, float(two.gain)) / two_mode_gain)
     out = Identification(
         status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
-        nodal_circles=meas.n_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,
+        nodal_circles=raw_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,
         counts_confidence=p_counts, edge_confidence=p_edge,
         residual_over_a=float(np.sqrt(np.mean(np.square(res)))) if res else None,
         predicted_radii_over_a=tuple(float(x) for x in pr), matched=matched, missed=missed,
         extra=extra_idx, max_z=float(max(zs)) if zs else None, alternatives=alts,
         pattern_score=pattern_score, pattern_phi_deg=pattern_phi)
+    if two is not None:
+        out.two_mode = {"single": round(float(two.single), 4), "pair": round(float(two.pair), 4),
+                        "second": None if two.second is None else list(two.second),
+                        "weight": two.weight, "phase_deg": two.phase_deg, "phi_deg": two.phi_deg}
 
     # Honest status: is this one clean mode at all?
     why = []
@@ -595,6 +661,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if len(strong_extra) >= 2:
         why.append(f"{len(strong_extra)} circles (r/a = "
                    f"{', '.join(f'{r[j]:.3f}' for j in strong_extra)}) fit no single mode")
+    if two is not None and two.second is not None and two.gain >= two_mode_gain:
+        why.append(f"two modes, ({best_m},{best_n}) and ({two.second[0]},{two.second[1]}), explain the sand "
+                   f"better than one (correlation {two.single:.2f} -> {two.pair:.2f})")
     if pattern_score is not None and pattern_score < PATTERN_MIN:
         why.append(f"the sand does not follow the best mode's nodal pattern (correlation {pattern_score:.2f})")
     ell = meas.ellipticity[strong]

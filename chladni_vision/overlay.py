@@ -155,7 +155,7 @@ def _mapping_from_details(r: dict):
     return rect
 
 
-def draw_overlay(result_or_stages, photo=None, *, top_radius_px: int = 600) -> np.ndarray:
+def draw_overlay(result_or_stages, photo=None, *, top_radius_px: int | None = None) -> np.ndarray:
     """One BGR picture: the photo with the findings drawn back onto it (left) beside the
     rectified top view with the same drawn (right).
 
@@ -190,7 +190,9 @@ def draw_overlay(result_or_stages, photo=None, *, top_radius_px: int = 600) -> n
         img = cv2.resize(img, (round(img.shape[1] * s), round(img.shape[0] * s)), interpolation=cv2.INTER_AREA)
         return _draw(img, [], label_text(r), max(img.shape[:2]) / 1200.0)
     if top is None or (photo_img.ndim == 3 and top.image.ndim == 2):
-        top = top_view(photo_img, rect, radius_px=top_radius_px)
+        from .pipeline import TOP_RADIUS_PX
+
+        top = top_view(photo_img, rect, radius_px=top_radius_px or TOP_RADIUS_PX)
     right = draw_top(top.image, top.center_px, top.radius_px, r)
     # Reduce the photo to the top view's height before drawing, so both halves share line widths.
     side = round(max(photo_img.shape[:2]) * right.shape[0] / photo_img.shape[0])

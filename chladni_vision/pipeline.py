@@ -61,19 +61,64 @@ def load_inputs(photo, rig=None, camera=None, *, color: bool = False):
     return ph, rig_obj, cam_obj
 
 
-def _rect_status(rect, rig) -> str:
+def _rect_status(rect, rig, grey=None) -> tuple:
+    """(status, error sentence) of a failed rectification.
+
+    ``Rectification.status`` when the rectify package sets one. Otherwise: markers that were
+    not found -> no_markers; a rim search that found nothing circular -> not_circular when the
+    photo shows a straight-edged outline (two long straight edges meeting at an angle: a square
+    or rectangular plate, :func:`straight_edges`), else no_plate (nothing plate-like at all).
+    With a rig that declares a circular plate, a rim not found is no_plate.
+    """
     st = getattr(rect, "status", None)
+    reason = rect.reason or "the plate was not found"
     if st:
-        return st
-    reason = (rect.reason or "").lower()
-    # A rim finder that sees no circle says "not circular"; with a rig that declares a circular
-    # plate that only means the rim was not found.
+        return st, reason
     circular_rig = rig is not None and rig.plate.shape == "circle"
-    if "not circular" in reason and not circular_rig:
-        return R.STATUS_NOT_CIRCULAR
     if rig is not None and (rig.markers is not None or rig.board is not None) and rect.method != "rim":
-        return R.STATUS_NO_MARKERS
-    return R.STATUS_NO_PLATE
+        return R.STATUS_NO_MARKERS, reason
+    if "not circular" in reason.lower() and not circular_rig and grey is not None:
+        segs = straight_edges(grey)
+        if _has_corner(segs):
+            return R.STATUS_NOT_CIRCULAR, (f"not circular: the photo shows a straight-edged outline "
+                                           f"({len(segs)} long straight edges) and no circular rim")
+        why = reason.split(":", 1)[1].strip() if reason.lower().startswith("not circular:") else reason
+        return R.STATUS_NO_PLATE, f"no plate found: {why}; no straight-edged outline either"
+    return R.STATUS_NO_PLATE, reason
+
+
+def straight_edges(grey, *, max_side: int = 512, min_length: float = 0.25):
+    """Long straight edges in a photo, (N, 4) segments x0 y0 x1 y1 in photo px: Canny and
+    probabilistic Hough on a copy reduced to ``max_side`` px, segments >= ``min_length`` of its
+    short side. The outline of a square or rectangular plate; noise, sand and a bare table give
+    none (~10-30 ms)."""
+    import cv2
+    import numpy as np
+
+    from .rectify import as_grey8
+
+    g = as_grey8(grey, "grey")
+    h, w = g.shape
+    s = max(1.0, max(h, w) / float(max_side))
+    small = cv2.resize(g, (max(8, round(w / s)), max(8, round(h / s))), interpolation=cv2.INTER_AREA) \
+        if s > 1 else g
+    small = cv2.GaussianBlur(cv2.medianBlur(small, 5), (0, 0), 1.5)
+    short = min(small.shape)
+    lines = cv2.HoughLinesP(cv2.Canny(small, 20, 60), 1, np.pi / 360, threshold=max(8, int(0.15 * short)),
+                            minLineLength=min_length * short, maxLineGap=0.02 * short)
+    return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float) * s
+
+
+def _has_corner(segs, min_angle_deg: float = 30.0) -> bool:
+    """Two long edges at >= min_angle_deg to each other: the sides of a polygon (one straight
+    edge alone is a table's or a sheet's edge)."""
+    import numpy as np
+
+    if len(segs) < 2:
+        return False
+    ang = np.degrees(np.arctan2(segs[:, 3] - segs[:, 1], segs[:, 2] - segs[:, 0])) % 180.0
+    d = np.abs(ang[:, None] - ang[None, :])
+    return bool(np.any(np.minimum(d, 180.0 - d) >= min_angle_deg))
 
 
 def _file_name(photo) -> str | None:
@@ -139,12 +184,20 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
 
     grey = st.photo.grey()
     t0 = time.perf_counter()
-    st.rect = rectify(grey, rig=st.rig, camera=st.camera)
+    focal_px = None
+    if st.camera is None and isinstance(photo, (str, os.PathLike)):
+        # No camera file: the photo's own EXIF focal length (when it has one) constrains the
+        # rim's pose better than rectify's default guess.
+        focal_px = _exif_focal_px(photo, grey.shape[1::-1])
+        if focal_px is not None:
+            res.details["focal_px_exif"] = round(float(focal_px), 1)
+    st.rect = _rectify(rectify, grey, st.rig, st.camera, focal_px)
     lap("rectify", t0)
     rect = st.rect
     res.rectification = rect.summary()
     if not rect:
-        return finish(_rect_status(rect, st.rig), rect.reason or "the plate was not found")
+        status, why = _rect_status(rect, st.rig, grey)
+        return finish(status, _sentence(why))
     res.plate = _plate_block(rect, st.rig)
     res.details["mapping"] = _mapping_details(rect)
     if rect.details:
@@ -201,7 +254,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     import functools
 
     from .geometry import nodal_evidence
-    from .verify import pattern_scores, polar_evidence
+    from .verify import pattern_scores, polar_evidence, two_mode_fit
 
     t0 = time.perf_counter()
     width = (getattr(geom, "details", {}) or {}).get("line_width_over_a", 0.03)
@@ -212,6 +265,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         st.measurement.clamp_ring = st.ring.probability
     st.identification = ident = identify(st.measurement, models=models or CIRCULAR_MODELS,
                                          verifier=functools.partial(pattern_scores, st.pattern),
+                                         two_mode=functools.partial(two_mode_fit, st.pattern),
                                          **(identify_kw or {}))
     lap("identify", t0)
     res.details["identify"] = ident.details()
@@ -236,6 +290,21 @@ def analyse(photo, rig=None, camera=None, **kw) -> Result:
 
 
 # ------------------------------------------------------------------------------ helpers
+
+def _exif_focal_px(path, size):
+    try:
+        from .rectify import focal_px_from_exif
+    except ImportError:
+        return None
+    f = focal_px_from_exif(path, size)
+    return f if f is not None and f > 0 else None
+
+
+def _rectify(rectify, grey, rig, camera, focal_px):
+    if focal_px is None:
+        return rectify(grey, rig=rig, camera=camera)
+    return rectify(grey, rig=rig, camera=camera, focal_px=focal_px)
+
 
 def ring_cue(grey, rect):
     """ring.RingEvidence for the plate of ``rect``: the cheap polar check of the photo round the

@@ -123,3 +123,101 @@ def pattern_scores(pe: PolarEvidence, hypotheses, *, nu: float = 0.3) -> list:
         phi = (pe.theta_deg[k] if k < len(th) else 0.0) % (360.0 / m)
         out.append((float(cc[k] / (e_norm * t_norm)), float(phi % (180.0 / m))))
     return out
+
+
+# ------------------------------------------------------------------------------ two modes
+
+@dataclass
+class TwoModeFit:
+    """Best single mode vs best pair: single, pair = correlations (as pattern_scores);
+    second = (m, n) of the mode mixed in (same model), weight = its amplitude relative to the
+    first, phase_deg = temporal phase between them, phi_deg = its orientation."""
+
+    single: float
+    pair: float
+    second: tuple | None = None
+    weight: float | None = None
+    phase_deg: float | None = None
+    phi_deg: float | None = None
+
+    @property
+    def gain(self) -> float:
+        return self.pair - self.single
+
+
+def _fields(model, m, n, hub, nu, r, th, phi_deg):
+    """u, du/dr, (1/r) du/dtheta of one mode on the grid r (j / n_r of the full grid) x th."""
+    R, dR = _radial(model, int(m), int(n), hub, float(nu), len(r))
+    a = m * (th[:, None] - math.radians(phi_deg))
+    c, s = np.cos(a), np.sin(a)
+    rr = np.maximum(r, 0.5 / len(r))[None, :]
+    return R[None, :] * c, dR[None, :] * c, -m * R[None, :] / rr * s
+
+
+def _has_mode(model, m, n, hub, nu) -> bool:
+    try:
+        _radial(model, int(m), int(n), hub, float(nu), 8)
+    except ValueError:
+        return False
+    return True
+
+
+def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, n_phi: int = 6,
+                 weights=(0.3, 0.6), phases_deg=(0.0, 90.0), nu: float = 0.3) -> TwoModeFit:
+    """Does a second mode mixed in explain the sand better than ``hypothesis`` (model, m, n,
+    hub) alone at orientation ``phi_deg`` (pattern_scores' phi)?
+
+    Two modes driven together at one frequency give a time-averaged amplitude
+    A^2 = u1^2 + w^2 u2^2 + 2 w u1 u2 cos(phase); the sand collects where A is small. The
+    template is exp(-d^2 / 2 s^2) with d = A / |grad| (the single-mode distance when w = 0,
+    the gradient of the in-phase and quadrature parts combined). Candidates: the same model's
+    neighbours (m +- 1, n +- 1) at n_phi orientations and the degenerate partner (m, n)
+    rotated by 90 / m degrees; weights w and phases as given. On a grid reduced by ``step``
+    (120 x 54 at 3): ~30-60 ms.
+    """
+    model, m1, n1, hub = hypothesis
+    r = pe.r_over_a[::step]
+    th = np.deg2rad(pe.theta_deg[::step])
+    V = pe.values[::step, ::step].astype(np.float64)
+    ok = pe.valid[::step, ::step] & np.isfinite(V)
+    sel = (r >= R_MIN) & (r <= R_MAX)
+    w = ok[:, sel] * r[sel][None, :]
+    if w.sum() <= 0:
+        return TwoModeFit(0.0, 0.0)
+    E = np.where(ok, V, 0.0)[:, sel]
+    W = w.sum()
+    Ec = E - (w * E).sum() / W
+    e_norm = math.sqrt(float((w * Ec * Ec).sum()))
+    if e_norm <= 0:
+        return TwoModeFit(0.0, 0.0)
+    sig2 = (max(pe.width_over_a, 0.01) / 2.5) ** 2
+
+    def corr(d2):
+        T = np.exp(-0.5 * d2[:, sel] / sig2)
+        Tc = T - (w * T).sum() / W
+        t_norm = math.sqrt(float((w * Tc * Tc).sum()))
+        return float((w * Ec * Tc).sum() / (e_norm * t_norm)) if t_norm > 0 else 0.0
+
+    phi1 = float(phi_deg or 0.0)
+    u1, g1r, g1t = _fields(model, m1, n1, hub, nu, r, th, phi1)
+    single = corr(u1 ** 2 / np.maximum(g1r ** 2 + g1t ** 2, 1e-18))
+    best = TwoModeFit(single, single)
+    cands = []
+    for m2 in (m1 - 1, m1, m1 + 1):
+        for n2 in (n1 - 1, n1, n1 + 1):
+            if m2 < 0 or (m2, n2) == (m1, n1) or not _has_mode(model, m2, n2, hub, nu):
+                continue
+            cands += [(m2, n2, 0.0)] if m2 == 0 else [(m2, n2, k * 360.0 / m2 / n_phi) for k in range(n_phi)]
+    if m1 > 0:
+        cands.append((m1, n1, phi1 + 90.0 / m1))
+    for m2, n2, phi2 in cands:
+        u2, g2r, g2t = _fields(model, m2, n2, hub, nu, r, th, phi2)
+        for ph in phases_deg:
+            cp, sp = math.cos(math.radians(ph)), math.sin(math.radians(ph))
+            for wt in weights:
+                a2 = (u1 + wt * cp * u2) ** 2 + (wt * sp * u2) ** 2
+                g2 = (g1r + wt * cp * g2r) ** 2 + (g1t + wt * cp * g2t) ** 2 + (wt * sp) ** 2 * (g2r ** 2 + g2t ** 2)
+                c = corr(a2 / np.maximum(g2, 1e-18))
+                if c > best.pair:
+                    best = TwoModeFit(single, c, (int(m2), int(n2)), float(wt), float(ph), float(phi2 % 360.0))
+    return best

@@ -151,9 +151,6 @@ def test_bomb_is_refused_without_allocating(bad, capsys):
     assert peak < 50e6  # a decode would need 10 GB
 
 
-@pytest.mark.xfail(reason="rectify/rim.py reports 'not circular: no circular plate rim found (no elliptic edge "
-                          "was found)' for a photo with no plate at all, which the pipeline maps to not_circular; "
-                          "the documented status is no_plate", strict=True)
 def test_photo_without_a_plate_exits_3(bad, capsys):
     code, out, err = run(["analyse", bad / "noplate.png", "--json"], capsys)
     obj = json.loads(out)

@@ -288,3 +288,60 @@ def test_pattern_check_lowers_confidence_and_flags_no_match():
     assert good and good.pattern_score == pytest.approx(0.7) and good.confidence > 0.85
     assert poor and poor.confidence < 0.5 * good.confidence
     assert not none and none.status == "not_a_single_mode" and "nodal pattern" in none.reason
+
+
+def test_two_modes_explaining_the_sand_better_is_not_a_single_mode():
+    """identify(two_mode=...): the check's gain in correlation decides (verify.two_mode_fit);
+    below the threshold it only lowers the confidence, at it the pattern is two modes."""
+    from chladni_vision.identify import TWO_MODE_GAIN
+    from chladni_vision.verify import TwoModeFit
+
+    rng = np.random.default_rng(5)
+    _, meas = _measure("clamped-plate", 2, 2, rng)
+    seen = []
+
+    def two(gain):
+        def check(hyp, phi_deg):
+            seen.append(hyp)
+            return TwoModeFit(0.6, 0.6 + gain, None if gain == 0 else (3, 2), 0.3, 0.0, 40.0)
+        return check
+
+    clean = identify(meas, two_mode=two(0.0))
+    some = identify(meas, two_mode=two(0.5 * TWO_MODE_GAIN))
+    pair = identify(meas, two_mode=two(TWO_MODE_GAIN + 0.01))
+    assert seen[0][:3] == ("clamped-plate", 2, 2)        # the best label is what gets checked
+    assert clean and clean.confidence > 0.85 and clean.details()["two_mode"]["pair"] == pytest.approx(0.6)
+    assert some and some.confidence == pytest.approx(0.75 * clean.confidence, rel=1e-6)
+    assert not pair and pair.status == "not_a_single_mode" and "two modes" in pair.reason
+    assert pair.m is None and pair.confidence <= 0.1 and pair.alternatives[0]["m"] == 2
+
+
+@pytest.mark.parametrize("model,m,n", [("free-plate", 6, 3), ("centre-held-plate", 5, 4), ("clamped-plate", 3, 2)])
+def test_rim_band_is_read_both_ways(model, m, n):
+    """Geometry may take a ridge beyond ~0.935 a for the rim's sand band (and call the rim
+    nodal): on a free edge that is its outermost nodal circle, on a clamped plate rim sand.
+    The free edge's (m, n) and the clamped plate's (m, n - 1) share their inner radii, so both
+    readings stay in play and the confidence says so."""
+    rng = np.random.default_rng(zlib.crc32(f"band{model}{m}{n}".encode()))
+    mode, meas = _measure(model, m, n, rng)
+    r = np.asarray(meas.radii_over_a)
+    band = r[r > 0.935]
+    kept = r <= 0.935
+    if model == "clamped-plate":   # sand against its rim: a ridge at ~0.95 a, all circles kept
+        band, kept = np.array([0.95]), np.ones(len(r), bool)
+    assert len(band) == 1
+    meas2 = Measurement(m_scores=meas.m_scores, radii_over_a=r[kept], radii_std_over_a=meas.radii_std_over_a[kept],
+                        coverage=meas.coverage[kept], rim_is_nodal=True, centre_blob=meas.centre_blob,
+                        clamp_ring=meas.clamp_ring, rim_band_over_a=band)
+    idf = identify(meas2)
+    assert idf and idf.nodal_circles == int(kept.sum())       # the raw count: what geometry reported
+    labels = [(idf.m, idf.n, idf.confidence)] + [(a["m"], a["n"], a["score"]) for a in idf.alternatives]
+    truth = [x for x in labels if x[:2] == (m, n)]
+    assert truth and truth[0][2] >= 0.2, labels                # the true reading is kept
+    if (idf.m, idf.n) != (m, n):
+        assert idf.confidence < 0.75, labels                   # ... and a wrong one is not sure
+    # Without the band the free edge's outer circle is simply missing: its reading loses.
+    plain = identify(Measurement(m_scores=meas.m_scores, radii_over_a=r[kept], rim_is_nodal=True,
+                                 radii_std_over_a=meas.radii_std_over_a[kept], clamp_ring=meas.clamp_ring))
+    if model != "clamped-plate":
+        assert (plain.m, plain.n) != (m, n)

@@ -201,11 +201,43 @@ def test_square_plate_rig_is_not_circular():
     assert res.status == "not_circular" and res.error and not res
 
 
-def test_featureless_photo_has_no_plate():
-    """No rig: the rim finder sees no circular rim (it cannot tell "none" from "not round")."""
-    res = analyse(np.full((600, 800), 128, np.uint8))
-    assert res.status in ("no_plate", "not_circular") and res.error and res.m is None
+@pytest.mark.parametrize("kind", ["flat", "noise", "gradient"])
+def test_photo_without_a_plate_is_no_plate(kind):
+    """No rig, nothing plate-like: no elliptic rim and no straight-edged outline -> no_plate."""
+    rng = np.random.default_rng(3)
+    img = {"flat": np.full((600, 800), 128, np.uint8),
+           "noise": rng.normal(120, 8, (600, 800)).clip(0, 255).astype(np.uint8),
+           "gradient": np.tile(np.linspace(40, 210, 800), (600, 1)).astype(np.uint8)}[kind]
+    res = analyse(img)
+    assert res.status == "no_plate" and res.error and res.m is None and res.confidence == 0.0
     assert res.to_dict()["error"] == res.error
+
+
+def test_square_outline_without_a_rig_is_not_circular():
+    """No rig: a bright square plate on a dark table (tilted a little, with a nodal cross) has
+    straight edges and no circular rim -> not_circular, not no_plate."""
+    img = np.full((600, 800), 60, np.uint8)
+    quad = np.array([[230, 90], [590, 120], [570, 500], [210, 470]], np.int32)
+    cv2.fillConvexPoly(img, quad, 200)
+    cv2.line(img, (400, 105), (390, 485), 90, 6)
+    cv2.line(img, (220, 280), (580, 310), 90, 6)
+    img = cv2.GaussianBlur(img, (0, 0), 1.5)
+    res = analyse(img)
+    assert res.status == "not_circular" and "straight" in res.error and res.m is None
+
+
+def test_straight_edges_finds_a_squares_sides():
+    from chladni_vision.pipeline import _has_corner, straight_edges
+
+    img = np.full((600, 800), 60, np.uint8)
+    cv2.rectangle(img, (200, 100), (600, 500), 200, -1)
+    segs = straight_edges(img)
+    assert _has_corner(segs)
+    # Every segment lies on one of the square's sides (within 3 px, photo px).
+    on_side = (np.abs(segs[:, [0, 2]] - 200).max(1) < 3) | (np.abs(segs[:, [0, 2]] - 600).max(1) < 3) \
+        | (np.abs(segs[:, [1, 3]] - 100).max(1) < 3) | (np.abs(segs[:, [1, 3]] - 500).max(1) < 3)
+    assert on_side.all()
+    assert len(straight_edges(np.full((600, 800), 128, np.uint8))) == 0
 
 
 def test_circular_rig_without_a_rim_found_is_no_plate():
@@ -213,3 +245,22 @@ def test_circular_rig_without_a_rim_found_is_no_plate():
 
     res = analyse(np.full((600, 800), 128, np.uint8), rig=Rig(Plate("circle", 150.0)))
     assert res.status == "no_plate" and res.error
+
+
+def test_exif_focal_length_reaches_the_rim_fit(tmp_path):
+    """No camera file, a photo path with EXIF FocalLengthIn35mmFilm: rectify gets f in px from it."""
+    from PIL import Image
+
+    rend = _render("free-plate", 2, 1, tilt=20.0, markers=False)
+    exif = Image.Exif()
+    exif.get_ifd(0x8769)[0xA405] = 26                    # 26 mm equivalent (a phone's main camera)
+    p = tmp_path / "phone.jpg"
+    Image.fromarray(_decode(rend)).save(p, quality=95, exif=exif)
+    st = run_stages(str(p))
+    f_expect = 26 * np.hypot(*SIZE) / np.hypot(36.0, 24.0)
+    assert st.result.details["focal_px_exif"] == pytest.approx(f_expect, abs=0.5)
+    assert st.rect and st.rect.method == "rim", st.rect.reason
+    # The rim fit used it (it allows +-5 % about the given value) and the mode is found.
+    assert st.rect.details["focal_source"] == "given"
+    assert abs(st.rect.details["focal_px"] / f_expect - 1) <= 0.05 + 1e-9
+    assert st.result.status == "ok" and (st.result.m, st.result.n) == (2, 1)

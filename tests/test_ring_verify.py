@@ -82,3 +82,46 @@ def test_superposition_matches_no_single_mode_well():
     mixed = pattern_scores(_pattern("clamped-plate", 2, 2, 20.0, mix=(3, 1)), [("clamped-plate", 2, 2, None),
                                                                             ("clamped-plate", 3, 1, None)])
     assert max(s for s, _ in mixed) < clean - 0.2
+
+
+def _two_mode_pattern(model, m1, n1, phi1, m2, n2, phi2, weight, phase_deg, *, width=0.03, noise=0.05, seed=1):
+    """Sand of two modes driven together: where A^2 = u1^2 + w^2 u2^2 + 2 w u1 u2 cos(phase) is small."""
+    from chladni_vision.verify import _fields
+
+    n_t, n_r = 360, 160
+    r = np.arange(n_r) / n_r
+    th = np.deg2rad(np.arange(n_t) * 360.0 / n_t)
+    u1, a1, b1 = _fields(model, m1, n1, None, 0.3, r, th, phi1)
+    u2, a2, b2 = _fields(model, m2, n2, None, 0.3, r, th, phi2)
+    c, s = np.cos(np.radians(phase_deg)), np.sin(np.radians(phase_deg))
+    amp2 = (u1 + weight * c * u2) ** 2 + (weight * s * u2) ** 2
+    g2 = (a1 + weight * c * a2) ** 2 + (b1 + weight * c * b2) ** 2 + (weight * s) ** 2 * (a2 ** 2 + b2 ** 2)
+    v = np.exp(-0.5 * amp2 / np.maximum(g2, 1e-18) / (width / 2.5) ** 2)
+    v = v + np.random.default_rng(seed).normal(0, noise, v.shape)
+    return PolarEvidence(v.astype(np.float32), np.ones(v.shape, bool), r, np.arange(n_t) * 360.0 / n_t, width)
+
+
+@pytest.mark.parametrize("model,m,n,phi", [("clamped-plate", 2, 2, 20.0), ("free-plate", 4, 1, 7.0),
+                                           ("clamped-membrane", 0, 3, 0.0)])
+def test_one_mode_is_not_explained_better_by_two(model, m, n, phi):
+    from chladni_vision.identify import TWO_MODE_GAIN
+    from chladni_vision.verify import two_mode_fit
+
+    pe = _pattern(model, m, n, phi)
+    phi_fit = pattern_scores(pe, [(model, m, n, None)])[0][1]
+    fit = two_mode_fit(pe, (model, m, n, None), phi_fit)
+    assert fit.single > 0.85 and fit.gain < 0.5 * TWO_MODE_GAIN
+
+
+@pytest.mark.parametrize("second,weight,phase", [((3, 2), 0.45, 0.0), ((2, 3), 0.5, 0.0), ((1, 2), 0.7, 90.0)])
+def test_two_modes_mixed_are_explained_better_by_two(second, weight, phase):
+    from chladni_vision.identify import TWO_MODE_GAIN
+    from chladni_vision.verify import two_mode_fit
+
+    pe = _two_mode_pattern("clamped-plate", 2, 2, 20.0, *second, 47.0, weight, phase)
+    phi_fit = pattern_scores(pe, [("clamped-plate", 2, 2, None)])[0][1]
+    fit = two_mode_fit(pe, ("clamped-plate", 2, 2, None), phi_fit)
+    assert fit.gain >= TWO_MODE_GAIN and fit.second is not None, fit
+    # Which neighbour is mixed in is a hint (a coarse search: 6 orientations, 2 weights).
+    if second == (3, 2):
+        assert fit.second == second, fit
