@@ -47,6 +47,8 @@ class NodalCircle:
     coverage: float
     strength: float
     profile_radius_over_a: float = float("nan")
+    #: the lowest coverage of the four quadrants (0..1; consistency around the circle)
+    quadrant_coverage: float = 1.0
 
 
 @dataclass
@@ -89,6 +91,15 @@ class NodalGeometry:
     particles: str = "nodes"
     details: dict = field(default_factory=dict)
     angular_purity: float | None = None
+    #: P(m) for m = 0..max_m: softmax(M_SHARPNESS * m_scores) (calibrated on seeded renders).
+    m_posterior: dict = field(default_factory=dict)
+    #: The polar warp of the nodal evidence (:func:`nodal_evidence`, unsaturated; 1 px radial
+    #: bins, 0.5 deg), for re-use (verify.py, overlays).
+    polar: "Polar | None" = None
+    #: P(the rim is nodal) from the rim cue (None when not measured or no evidence).
+    rim_probability: float | None = None
+    #: Radius (over a) of a round feature held at the centre (bolt, hub) or None.
+    centre_bolt_radius_over_a: float | None = None
 
     def __bool__(self) -> bool:
         return bool(self.ok)
@@ -237,7 +248,11 @@ def diameter_scores(angular_profiles, weights=None, *, max_m: int = MAX_M,
     Returns (scores {m: r in [0, 1]}, line angles {m: angle of the first line in [0, 180/m)},
     per-annulus correlations at the joint rotation (K, max_m), purity {m: fraction of the
     profiles' non-constant power in the harmonics of 2m}). ``weights`` (K,) weight the annuli
-    (default: their standard deviation).
+    (default: their standard deviation). ``widths_deg``: the combs' Gaussian sigmas, either
+    shared (n_w,) or per annulus (n_w, K) (a line of width w subtends w / r rad at radius r:
+    measure() scales the combs by the line width, so a broad lopsided brightness cannot pose as
+    one wide diameter); sigmas wider than 0.45 of the half spacing are clipped (the comb is a
+    sinusoid by then).
     """
     P = np.atleast_2d(np.asarray(angular_profiles, dtype=float))
     K, N = P.shape
@@ -253,6 +268,8 @@ def diameter_scores(angular_profiles, weights=None, *, max_m: int = MAX_M,
     power[:, 0] = 0.0
     k = np.arange(F.shape[1])
     theta = np.arange(N) * (2 * np.pi / N)
+    W = np.asarray(widths_deg, float)
+    W = np.repeat(W[:, None], K, axis=1) if W.ndim == 1 else W.reshape(-1, K)
     scores, angles, purity = {}, {}, {}
     per = np.zeros((K, max_m))
     for m in range(1, max_m + 1):
@@ -260,17 +277,15 @@ def diameter_scores(angular_profiles, weights=None, *, max_m: int = MAX_M,
         tot = power.sum(axis=1)
         purity[m] = float((wn * power[:, harm].sum(axis=1) / np.maximum(tot, 1e-30)).sum())
         best, best_j, best_r = -np.inf, 0, np.zeros(K)
-        for w in widths_deg:
-            s = np.deg2rad(w)
-            if 2 * m * s > 0.9 * np.pi / 2 and w != widths_deg[0]:
-                continue  # wider than a quarter period: the comb is a sinusoid already tried
-            T = np.where(harm, np.exp(-0.5 * (k * s) ** 2), 0.0)  # comb with a peak at 0
-            tn = np.sqrt(2.0 * N * (T ** 2).sum())                 # ||t|| (zero-mean comb)
-            if tn <= 0:
+        for w in W:
+            s = np.deg2rad(np.minimum(w, 0.45 * 90.0 / m))[:, None]   # (K, 1)
+            T = np.where(harm[None, :], np.exp(-0.5 * (k[None, :] * s) ** 2), 0.0)  # peak at 0
+            tn = np.sqrt(2.0 * N * (T ** 2).sum(axis=1))           # ||t|| (zero-mean comb)
+            if not np.all(tn > 0):
                 continue
             # irfft(F T) = (1/N) sum_n p0(theta_n) t(theta_n - theta_j): the comb at theta_j
-            c = np.fft.irfft(F * T[None, :], n=N, axis=1)
-            r = N * c / (np.maximum(norm, 1e-12)[:, None] * tn)   # Pearson curves (K, N)
+            c = np.fft.irfft(F * T, n=N, axis=1)
+            r = N * c / (np.maximum(norm, 1e-12)[:, None] * tn[:, None])   # Pearson (K, N)
             joint = wn @ r
             j = int(np.argmax(joint))
             if joint[j] > best:
@@ -281,22 +296,54 @@ def diameter_scores(angular_profiles, weights=None, *, max_m: int = MAX_M,
     return scores, angles, per, purity
 
 
-def pick_m(scores: dict, *, min_score: float = 0.45) -> int:
+#: Comb correlation above which diameters are taken as seen (calibrated on seeded renders:
+#: patterns without diameters rarely exceed 0.25 once the combs are scaled to the line width
+#: and the evidence is saturated at the line level).
+M_MIN_SCORE = 0.25
+#: Sharpness of the m evidence: P(m) ~ exp(M_SHARPNESS * m_scores[m]) (identify.py uses the
+#: same factor on score differences).
+M_SHARPNESS = 15.0
+
+
+def pick_m(scores: dict, *, min_score: float = M_MIN_SCORE) -> int:
     """Peak picking on diameter scores: the best m, or 0 when none reaches ``min_score``."""
+    scores = {k: v for k, v in scores.items() if k > 0}
     if not scores:
         return 0
     best_m = max(scores, key=scores.get)
     return int(best_m) if scores[best_m] >= min_score else 0
 
 
+def m_evidence(scores: dict, *, min_score: float = M_MIN_SCORE):
+    """Calibrated evidence for each m from the comb scores {m >= 1: r}.
+
+    m = 0 ("no diameter") gets the score ``min_score + (min_score - best) / 2`` so it ties with
+    the best comb exactly at the detection threshold and leads it below. Returns (m_scores
+    {m: [0, 1]} for m = 0..max, posterior {m: P} = softmax(M_SHARPNESS * m_scores)).
+    """
+    pos = {int(k): float(v) for k, v in scores.items() if k > 0}
+    best = max(pos.values()) if pos else 0.0
+    out = {0: float(np.clip(min_score + 0.5 * (min_score - best), 0.0, 1.0))}
+    out.update(pos)
+    ks = sorted(out)
+    z = M_SHARPNESS * np.array([out[k] for k in ks])
+    p = np.exp(z - z.max())
+    p /= p.sum()
+    return out, {k: float(v) for k, v in zip(ks, p)}
+
+
 def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over_a=(0.15, 0.95),
-                   exclude=None, rng=None, min_height: float = 0.08) -> list:
+                   exclude=None, rng=None, min_height: float = 0.08,
+                   width_over_a: float | None = None) -> list:
     """Refine m diameters near ``first_angle_deg + k 180/m``.
 
     Per radial bin, the ridge's angular centroid within +-(45/m) deg of each ray (both rays of
     a diameter) gives points; a line (not forced through the centre) is fitted to them with
     RANSAC (``skimage.measure.LineModelND``, explicit rng) and weighted total least squares on
-    the inliers. ``exclude`` (polar bool) leaves out e.g. the circles' bands.
+    the inliers. ``exclude`` (polar bool) leaves out e.g. the circles' bands. With
+    ``width_over_a`` (the sand line's width) the window, centred on the comb's ray, narrows to
+    +-2 line sigmas at each radius (at least 2 deg): a streak or a clump next to a line then
+    cannot pull its angle.
     """
     from skimage.measure import LineModelND, ransac
 
@@ -311,13 +358,18 @@ def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over
     ok = polar.valid[:, cols] if exclude is None else (polar.valid & ~exclude)[:, cols]
     vals = np.where(ok, polar.values[:, cols], np.nan)
     half = max(2, int(round(min(45.0 / m, 30.0) / dth)))
+    narrow = None
+    if width_over_a:
+        lim = np.clip(2.0 * np.rad2deg(width_over_a / (2.355 * np.maximum(r, 1e-3))), 2.0,
+                      half * dth)
+        narrow = np.abs(np.arange(-half, half + 1) * dth)[:, None] <= lim[None, :]
     out = []
     for k in range(m):
         a0 = float(np.mod(first_angle_deg + k * 180.0 / m, 180.0))
         pts, wts, heights, measurable = [], [], [], 0
         for ray in (a0, a0 + 180.0):
             centre = ray
-            for _ in range(2):  # re-centre the window once on the measured ray
+            for _ in range(1 if narrow is not None else 2):  # (re-centre once if wide)
                 i0 = int(round(centre / dth))
                 idx = np.mod(np.arange(i0 - half, i0 + half + 1), n_theta)
                 win = vals[idx, :]                                   # (2 half + 1, n_cols)
@@ -325,6 +377,8 @@ def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over
                 base = np.nanmin(np.where(np.isfinite(win), win, np.inf), axis=0)
                 wv = np.nan_to_num(win - base[None, :], nan=0.0)
                 wv = np.clip(wv, 0, None)
+                if narrow is not None:
+                    wv = np.where(narrow, wv, 0.0)
                 h = wv.max(axis=0)
                 offs = (np.arange(-half, half + 1) * dth)[:, None]
                 with np.errstate(invalid="ignore", divide="ignore"):
@@ -438,7 +492,7 @@ def refine_circle(polar: Polar, r_c: float, half_window_over_a: float, *, exclud
     # The window stops where the plate area does (rim margin, bolt).
     cols = np.nonzero((np.abs(r - r_c) <= half_window_over_a) & (polar.valid.mean(axis=0) > 0.5))[0]
     if len(cols) < 3:
-        return NodalCircle(r_c, float("nan"), 0.0, (0.0, 0.0), 0.0, 0.0, r_c)
+        return NodalCircle(r_c, float("nan"), 0.0, (0.0, 0.0), 0.0, 0.0, r_c, 0.0)
     ok = polar.valid[:, cols] if exclude is None else (polar.valid & ~exclude)[:, cols]
     per = max(1, int(round(sector_deg * n_theta / 360.0)))
     ns = n_theta // per
@@ -460,12 +514,18 @@ def refine_circle(polar: Polar, r_c: float, half_window_over_a: float, *, exclud
     hit = good & (hmax > min_height) & interior & np.isfinite(rr)
     n_good = int(good.sum())
     coverage = float(hit.sum() / max(n_good, 1))
+    # Consistency around the circle: the worst of four quadrants (a clump or a short arc fills
+    # one; a nodal circle all of them).
+    q = np.arange(ns) * 4 // ns
+    qg = np.bincount(q, weights=good, minlength=4)
+    qh = np.bincount(q, weights=hit, minlength=4)
+    quad = float(np.min(np.where(qg > 0, qh / np.maximum(qg, 1), 1.0)))
     strength = float(np.nanmedian(hmax[good])) if n_good else 0.0
     th = np.deg2rad((np.arange(ns) + 0.5) * per * 360.0 / n_theta - 0.5 * 360.0 / n_theta)
     xy = np.column_stack([rr * np.cos(th), rr * np.sin(th)])[hit]
     result = NodalCircle(radius_over_a=r_c, radius_std_over_a=float("nan"), ellipticity=0.0,
                          center_offset_over_a=(0.0, 0.0), coverage=coverage, strength=strength,
-                         profile_radius_over_a=r_c)
+                         profile_radius_over_a=r_c, quadrant_coverage=quad)
     if len(xy) < max(8, 0.25 * ns):
         return result
     model, inl = ransac(xy, CircleModel, min_samples=3, residual_threshold=0.012,
@@ -505,6 +565,11 @@ def nodal_evidence(sand) -> np.ndarray:
     return e.astype(np.float32)
 
 
+#: Rim cue calibration (see _rim_is_nodal): centre and slope of the logistic in the rim score,
+#: and the probability beyond which rim_is_nodal is decided (else None).
+RIM_CENTRE, RIM_SLOPE, RIM_DECIDE = 0.14, 5.5, 0.55
+
+
 def _rim_is_nodal(sand, floor: float, line_level: float, details: dict):
     """Sand against the rim (a clamped or supported edge) or none (a free edge), from the
     density in the outer rings that segmentation keeps even inside its rim margin. None when
@@ -518,21 +583,69 @@ def _rim_is_nodal(sand, floor: float, line_level: float, details: dict):
     # Sand against an edge fills a band about a line width wide; the last percent is left out,
     # where a bevel, a highlight or a slightly wrong rim radius would pose as sand.
     band = np.isfinite(d) & (r > 0.965) & (r < 0.985)
-    inner = np.isfinite(d) & (r > 0.93) & (r < 0.955)
-    if not band.any() or not inner.any():
+    if not band.any():
         return None
     level = float(np.mean(d[band]))
     score = (level - floor) / max(line_level - floor, 1e-6)
-    rising = level > float(np.mean(d[inner]))
     details["rim_score"] = score
-    if score > 0.15 and rising:
+    if sand.particles == "antinodes":
+        # Powder heaps at the antinodes leave both kinds of edge bare: no evidence (on seeded
+        # renders the score told the two apart no better than chance).
+        details["rim_probability"] = None
+        return None
+    # Logistic calibration of the score on seeded renders (186 top views, 6 models):
+    # P(nodal rim) = 1 / (1 + exp(-RIM_SLOPE (score - RIM_CENTRE))).
+    p = float(1.0 / (1.0 + np.exp(-RIM_SLOPE * (score - RIM_CENTRE))))
+    details["rim_probability"] = p
+    if p > RIM_DECIDE:
         return True
-    if score < 0.07:
+    if p < 1.0 - RIM_DECIDE:
         return False
     return None
 
 
-def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> NodalGeometry:
+#: Beyond this radius a ridge next to a nodal rim is the rim's sand band: the outermost interior
+#: circle of a clamped membrane / clamped or simply supported plate for m <= 8, n <= 6 is at
+#: 0.889 / 0.880 / 0.901 a (physics.py), plus a margin for the ridge's width and tilt.
+CLAMPED_MAX_CIRCLE_OVER_A = 0.935
+
+
+def centre_bolt_radius(polar: Polar, r_in_over_a: float = 0.0, *, min_over_a: float = 0.035,
+                       max_over_a: float = 0.15):
+    """Radius (over a) of a round feature at the dead centre (a bolt or hub), or None.
+
+    Either segmentation masked it (the analysed area starts at ``r_in_over_a`` > 0.015 a), or a
+    disc that is bright at every angle ends in a sharp edge: the fraction of angles above half
+    the disc's level drops from > 0.9 to < 0.6 within 0.01 a and < 0.5 within 0.02 a (a sand
+    heap on a high-m mode thins out gradually).
+    """
+    if r_in_over_a > 0.015:
+        return float(r_in_over_a)
+    r = polar.r_over_a
+    dr = float(r[1] - r[0])
+    sel = r < max_over_a
+    v = np.where(polar.valid[:, sel], polar.values[:, sel], np.nan)
+    if v.shape[1] < 6 or not np.isfinite(v).any():
+        return None
+    with np.errstate(invalid="ignore"):
+        core = float(np.nanmedian(v[:, : max(2, int(0.01 / dr))]))
+        if not core > 0:
+            return None
+        frac = np.nanmean(v > 0.5 * core, axis=0)
+    full = frac > 0.9
+    if not full[0]:
+        return None
+    j = int(np.argmin(full)) if not full.all() else len(full)
+    k1 = j + max(1, int(round(0.01 / dr)))
+    k2 = j + max(2, int(round(0.02 / dr)))
+    # m lines leave the bolt: at most ~2m line widths of the circumference stay covered
+    if j * dr < min_over_a or k2 >= len(frac) or frac[k1] >= 0.6 or frac[k2] >= 0.5:
+        return None
+    return float((j + 0.5) * dr)
+
+
+def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
+            min_circle_coverage: float = 0.3, min_quadrant_coverage: float = 0.0) -> NodalGeometry:
     """Nodal circles, diameters, rim and centre from a SandMask (segment.segment).
 
     center_px / radius_px: plate centre and rim radius in the top view's px (those given to
@@ -544,17 +657,27 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> Noda
     R = float(radius_px)
     E = nodal_evidence(sand)
     pol = polar_warp(E, center_px, R, valid=sand.plate_mask)
+    # For the angular analysis the evidence saturates at the sand lines' level: a specular
+    # streak or a heap far brighter than the lines would otherwise outweigh every real line in
+    # the comb correlations.
+    lines0 = sand.mask & sand.plate_mask if sand.particles != "antinodes" else \
+        (sand.plate_mask & ~sand.mask)
+    pol_sat = pol
+    if lines0.sum() > 50:
+        sat = float(np.percentile(E[lines0], 90))
+        if sat > 0:
+            pol_sat = Polar(np.minimum(pol.values, sat), pol.valid, pol.r_over_a, pol.theta_deg)
     r = pol.r_over_a
     dr = float(r[1] - r[0])
     details: dict = {}
-    width = float(np.clip(sand.details.get("width_over_a", 0.04), 0.015, 0.12))
+    width = float(np.clip(sand.details.get("width_over_a", 0.04), 0.015, 0.08))
     details["line_width_over_a"] = width
     valid_r = pol.valid.mean(axis=0) > 0.3
     r_in = float(r[valid_r][0]) if valid_r.any() else 0.0
     r_out = float(r[valid_r][-1]) if valid_r.any() else 0.0
 
     # 1. preliminary circles from the median profile (diameters barely touch a median)
-    _, med = radial_profile(pol, statistic="median")
+    _, med = radial_profile(pol_sat, statistic="median")
     ridge0 = radial_ridges(med, dr)
     pre = find_circles(r, ridge0, r_range_over_a=(max(0.1, r_in + 0.03), min(0.96, r_out - 2 * dr)))
     circle_band = np.zeros(pol.values.shape, bool)
@@ -564,20 +687,23 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> Noda
     # 2. number of diameters and orientation from annuli clear of the centre and the circles
     r_lo = max(0.12, r_in + 0.03)
     edges = np.linspace(r_lo, min(0.95, r_out), 5)
-    profs, wts = [], []
+    profs, r_mid = [], []
     for a, b in zip(edges[:-1], edges[1:]):
-        th, ap = angular_profile(pol, r_range_over_a=(a, b), exclude=circle_band)
+        th, ap = angular_profile(pol_sat, r_range_over_a=(a, b), exclude=circle_band)
         if np.isfinite(ap).mean() > 0.5:
             profs.append(ap)
+            r_mid.append(0.5 * (a + b))
     if not profs:
         return NodalGeometry(ok=False, reason="no measurable annulus on the plate",
                              particles=sand.particles)
     profs = np.array(profs)
-    scores, first_angles, per, purity = diameter_scores(profs, max_m=max_m)
-    best = max(scores.values()) if scores else 0.0
-    m_scores = {0: float(np.clip(1.0 - best / 0.6, 0.0, 1.0))}
-    m_scores.update(scores)
+    # A line of width w subtends ~ w / r rad at radius r: the combs' sigmas follow it.
+    sig = np.rad2deg(width / (2.355 * np.asarray(r_mid)))
+    scores, first_angles, per, purity = diameter_scores(
+        profs, max_m=max_m, widths_deg=np.array([0.5 * sig, sig, 2.0 * sig]))
+    m_scores, m_post = m_evidence(scores)
     m = pick_m(scores)
+    details["m_posterior"] = m_post
     details.update(angular_scores_per_annulus=per, annuli_over_a=edges)
 
     # 3. diameters, refined line by line (lines merge near the centre: start where they part)
@@ -585,8 +711,9 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> Noda
     phi = None
     if m > 0:
         r_d = max(r_lo, 2.0 * width * m / np.pi)
-        diameters = find_diameters(pol, m, first_angles[m], r_range_over_a=(r_d, min(0.96, r_out)),
-                                   exclude=circle_band, rng=rng)
+        diameters = find_diameters(pol_sat, m, first_angles[m],
+                                   r_range_over_a=(r_d, min(0.96, r_out)),
+                                   exclude=circle_band, rng=rng, width_over_a=width)
         ang = np.array([d.angle_deg for d in diameters])
         # orientation: the circular mean of the lines on the m-fold circle, minus 90/m
         z = np.exp(1j * np.deg2rad(ang) * 2 * m).mean()
@@ -595,36 +722,50 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> Noda
 
     # 4. circles on the profile with the diameters left out
     excl = line_exclusion(pol, [d.angle_deg for d in diameters], 1.2 * width) if diameters else None
-    _, prof = radial_profile(pol, exclude=excl)
+    _, prof = radial_profile(pol_sat, exclude=excl)
     ridge = radial_ridges(prof, dr)
     cand = find_circles(r, ridge, r_range_over_a=(max(0.1, r_in + 0.03), min(0.96, r_out - 2 * dr)))
-    circles = []
-    for i, (rc, hgt, hw) in enumerate(cand):
-        gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
-        win = min(0.06, 0.5 * min(gaps)) if gaps else 0.06
-        win = max(win, 1.5 * hw, 3 * dr)
-        c = refine_circle(pol, rc, win, exclude=excl, rng=rng)
-        c.strength = max(c.strength, 0.0)
-        if c.coverage >= 0.3 and c.radius_over_a < 0.965:   # beyond: sand against the rim
-            circles.append(c)
-    circles.sort(key=lambda c: c.radius_over_a)
-
-    # 5. rim and centre
+    # 5. rim (before the circles: sand against a clamped rim is no interior circle)
     fin = prof[np.isfinite(prof) & (r > 0.3)]
     floor = float(np.percentile(fin, 25)) if len(fin) else 0.0
     lines = sand.mask if sand.particles != "antinodes" else (sand.plate_mask & ~sand.mask)
     line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
+
+    circles, rim_band = [], []
+    for i, (rc, hgt, hw) in enumerate(cand):
+        gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
+        win = min(0.06, 0.5 * min(gaps)) if gaps else 0.06
+        win = max(win, 1.5 * hw, 3 * dr)
+        c = refine_circle(pol_sat, rc, win, exclude=excl, rng=rng)
+        c.strength = max(c.strength, 0.0)
+        if c.coverage < min_circle_coverage or c.radius_over_a >= 0.965 or \
+                c.quadrant_coverage < min_quadrant_coverage:
+            continue                    # a clump, or (beyond 0.965 a) sand against the rim
+        # Interior circles of clamped / supported plates and membranes (m <= 8, n <= 6) lie
+        # below 0.90 a; beyond 0.935 a, with sand on the rim, the ridge is the rim's sand band.
+        # Free edges have circles out to ~0.96 a: only a clear rim band counts (P > 0.8).
+        if (details.get("rim_probability") or 0.0) > 0.8 and \
+                c.radius_over_a > CLAMPED_MAX_CIRCLE_OVER_A:
+            rim_band.append(c.radius_over_a)
+            continue
+        circles.append(c)
+    circles.sort(key=lambda c: c.radius_over_a)
+    details["rim_band_circles_over_a"] = rim_band
     # A ring just beyond a line width from the centre (or the bolt): a single line through the
     # centre covers few of its angles, a blob all of them.
     c0 = r_in + max(0.02, width)
-    c_sel = (r >= c0) & (r < c0 + 0.04) & np.isfinite(med)
+    c_sel = (r >= c0) & (r < c0 + 0.04)
     centre_blob = False
     if c_sel.any() and r_in < 0.12:
-        cl = float(np.mean(med[c_sel]))
+        # unsaturated: a heap is far denser than a line
+        cv = np.where(pol.valid[:, c_sel], pol.values[:, c_sel], np.nan)
+        cl = float(np.nanmean(np.nanmedian(cv, axis=0))) if np.isfinite(cv).any() else 0.0
         details["centre_score"] = (cl - floor) / max(line_level - floor, 1e-6)
-        centre_blob = bool(details["centre_score"] > 0.25)
+        centre_blob = bool(details["centre_score"] > 0.2)   # calibrated on renders
 
+    bolt = centre_bolt_radius(pol, r_in)
+    details["centre_bolt_radius_over_a"] = bolt
     ap_all = angular_profile(pol, r_range_over_a=(r_lo, min(0.95, r_out)),
                              exclude=circle_band)
     ok = bool(circles or diameters or rim_is_nodal)
@@ -634,4 +775,6 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None) -> Noda
         rim_is_nodal=rim_is_nodal, centre_blob=centre_blob,
         radial_profile=np.vstack([r, prof]), angular_profile=np.vstack(ap_all),
         particles=sand.particles, details=details,
-        angular_purity=purity.get(m) if m > 0 else None)
+        angular_purity=purity.get(m) if m > 0 else None,
+        m_posterior=m_post, polar=pol, centre_bolt_radius_over_a=bolt,
+        rim_probability=details.get("rim_probability"))

@@ -4,8 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chladni_vision.geometry import (NodalGeometry, diameter_scores, measure, pick_m, polar_warp,
-                                     radial_profile)
+from chladni_vision.geometry import (M_MIN_SCORE, M_SHARPNESS, NodalGeometry, Polar,
+                                     diameter_scores, m_evidence, measure, nodal_evidence, pick_m,
+                                     polar_warp, radial_profile)
 from chladni_vision.segment import segment
 from sandbed import sand_top_view
 
@@ -46,6 +47,72 @@ def test_diameter_scores_on_noise_pick_nothing():
     rng = np.random.default_rng(1)
     scores, *_ = diameter_scores(rng.normal(0, 1, (4, 720)))
     assert pick_m(scores) == 0
+
+
+def test_m_evidence_is_a_calibrated_distribution():
+    scores = {1: 0.2, 2: 0.6, 3: 0.1}
+    ms, post = m_evidence(scores)
+    assert sorted(ms) == sorted(post) == [0, 1, 2, 3]
+    assert abs(sum(post.values()) - 1.0) < 1e-9
+    assert max(post, key=post.get) == pick_m(scores) == 2
+    # identify.py reads score differences with the same sharpness: P ratio = exp(k * delta)
+    assert abs(np.log(post[2] / post[1]) - M_SHARPNESS * (0.6 - 0.2)) < 1e-9
+    # "no diameter" ties with the best comb at the detection threshold and leads below it
+    ms, _ = m_evidence({1: M_MIN_SCORE, 2: 0.1})
+    assert abs(ms[0] - ms[1]) < 1e-12
+    ms, post = m_evidence({1: 0.1, 4: 0.05})
+    assert pick_m({1: 0.1, 4: 0.05}) == 0 and post[0] > post[1] > post[4]
+
+
+def test_diameter_scores_scale_with_the_line_width():
+    # One broad lobe (lopsided light) scores far less as one diameter once the combs follow
+    # a thin line width (a sinusoid spreads over one of the comb's ~15 harmonics).
+    th = np.arange(720) * 0.5
+    lobe = np.cos(np.deg2rad(2 * (th - 30.0)))[None, :]
+    wide, *_ = diameter_scores(lobe)
+    thin, *_ = diameter_scores(lobe, widths_deg=np.array([[0.5], [1.0], [2.0]]))
+    assert wide[1] > thin[1] + 0.25 and thin[1] < 0.3
+
+
+@pytest.mark.parametrize("angle", [17.0, 75.0])
+def test_a_bright_streak_does_not_pose_as_one_diameter(angle):
+    # A specular streak through the centre, brighter than any sand line, on an m = 3 pattern.
+    import cv2
+
+    img, c, R, truth = sand_top_view("clamped-membrane", 3, 2, 0.0, size=400, seed=5)
+    a = np.deg2rad(angle)
+    p = np.array([np.cos(a), np.sin(a)]) * R
+    cv2.line(img, (int(c[0] - p[0]), int(c[1] - p[1])), (int(c[0] + p[0]), int(c[1] + p[1])),
+             255, max(2, int(0.02 * R)))
+    g = measure(segment(img, c, R), c, R)
+    assert g.m == 3 and max(g.m_posterior, key=g.m_posterior.get) == 3
+    assert max(_angle_errors(g.diameter_angles_deg, truth["diameters"])) < 1.0
+
+
+@pytest.mark.parametrize("model,m", [("centre-held-plate", 0), ("clamped-membrane", 3)])
+def test_centre_bolt_radius(model, m):
+    # (A point-supported plate's sand heap at the centre can look like a bolt: not tested.)
+    import cv2
+
+    img, c, R, truth = sand_top_view(model, m, 2, 0.0, size=400, seed=5)
+    g0 = measure(segment(img, c, R), c, R)
+    assert g0.centre_bolt_radius_over_a is None
+    cv2.circle(img, (int(round(c[0])), int(round(c[1]))), int(round(0.06 * R)), 230, -1)
+    g = measure(segment(img, c, R), c, R)
+    assert g.centre_bolt_radius_over_a is not None
+    assert abs(g.centre_bolt_radius_over_a - 0.06) < 0.01
+    assert g.details["centre_bolt_radius_over_a"] == g.centre_bolt_radius_over_a
+
+
+def test_the_polar_warp_is_exposed():
+    img, c, R, truth = sand_top_view("clamped-membrane", 2, 2, 0.0, size=300, seed=1)
+    sand = segment(img, c, R)
+    g = measure(sand, c, R)
+    assert isinstance(g.polar, Polar)
+    ref = polar_warp(nodal_evidence(sand), c, R, valid=sand.plate_mask)
+    assert g.polar.values.shape == ref.values.shape == (720, int(round(R)))
+    assert np.array_equal(g.polar.valid, ref.valid)
+    assert np.allclose(g.polar.values, ref.values)
 
 
 MODES = [("clamped-membrane", 0, 3, 0.0), ("clamped-membrane", 2, 3, 10.0),
