@@ -78,6 +78,11 @@ RIM_BAND_WIDTH = 0.03
 
 #: Largest log-evidence lead of "no nodal diameter" (m = 0) over the best m >= 1.
 M0_MAX_GAIN = 2.0
+#: An unexplained circle counts against a single mode when at least this strong relative
+#: to the pattern's strong lines (:func:`_relative_strength`).
+STRONG_REL = 0.4
+#: P(geometry sees a centre bolt | centre-held plate), P(... | any other model): seeded renders.
+BOLT_HIT, BOLT_FALSE = 0.35, 0.02
 
 STATUS_OK = "ok"
 STATUS_NO_PATTERN = "no_pattern"
@@ -100,6 +105,8 @@ class Measurement:
     centre_blob: sand in the dead centre (True / False / None);
     clamp_ring: a clamp ring (or hoop) round the rim: True / False / None (unknown) or the
     probability that one is there (``ring.clamp_ring_evidence``);
+    centre_bolt: a round bolt head or hub seen at the centre (geometry's
+    ``centre_bolt_radius_over_a`` not None): True / False / None (not looked for);
     angular_purity: fraction of the angular profile's power in the m-th harmonic family
     (None = not measured); particles: "nodes" / "antinodes".
     """
@@ -117,6 +124,7 @@ class Measurement:
     angular_purity: float | None = None
     particles: str | None = "nodes"
     rim_band_over_a: np.ndarray | None = None
+    centre_bolt: bool | None = None
 
     def __post_init__(self):
         r = np.atleast_1d(np.asarray(self.radii_over_a, dtype=float)).ravel()
@@ -213,7 +221,12 @@ class Measurement:
                    coverage=np.clip(col("coverage", 1.0), 0.0, 1.0),
                    ellipticity=np.abs(col("ellipticity", 0.0)),
                    strength=np.clip(col("strength", 1.0), 0.0, None),
-                   rim_is_nodal=getattr(geom, "rim_is_nodal", None),
+                   # The calibrated P(nodal rim) when geometry gives one, else its bool.
+                   rim_is_nodal=(getattr(geom, "rim_probability", None)
+                                 if getattr(geom, "rim_probability", None) is not None
+                                 else getattr(geom, "rim_is_nodal", None)),
+                   centre_bolt=(getattr(geom, "centre_bolt_radius_over_a", None) is not None
+                                if hasattr(geom, "centre_bolt_radius_over_a") else None),
                    centre_blob=getattr(geom, "centre_blob", None),
                    clamp_ring=getattr(geom, "clamp_ring", None),
                    angular_purity=getattr(geom, "angular_purity", None),
@@ -412,6 +425,16 @@ def _trace(ptr: np.ndarray, i: int, j_n: int, k_n: int, k_real: int):
     return matched[::-1], sorted(missed), sorted(extra)
 
 
+def _relative_strength(strength: np.ndarray) -> np.ndarray:
+    """Each circle's strength over that of the pattern's strong lines (the second strongest,
+    so one bright ring cannot make all others weak): faint ghost rings (haze, sand settling
+    at a second mode's lines) then stay weak even when they outnumber the real lines."""
+    if len(strength) == 0:
+        return strength
+    ref = np.sort(strength)[-2] if len(strength) >= 2 else strength[0]
+    return strength / max(float(ref), 1e-9)
+
+
 def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
                   m: np.ndarray) -> np.ndarray:
     """Rim, clamp-ring and centre cues: soft likelihoods per hypothesis."""
@@ -431,6 +454,11 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
         p_cue = p_model * RING_HIT + (1.0 - p_model) * RING_FALSE
         q = float(meas.clamp_ring)
         out += np.log(q * p_cue + (1.0 - q) * (1.0 - p_cue))
+    if meas.centre_bolt:
+        # Only a centre-held plate has a bolt or hub at its centre; geometry sees one on about
+        # a third of them and on ~2 % of the others. No bolt seen is left neutral: sand or a
+        # washer hides most, and counting the miss cost the model more than it gained.
+        out += np.log(np.where(model == "centre-held-plate", BOLT_HIT, BOLT_FALSE))
     if meas.centre_blob is not None and meas.particles in (None, "nodes"):
         held = model == "centre-held-plate"
         # m = 0: the centre is an antinode unless the plate is held there.
@@ -550,7 +578,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     nodal_rim = np.isin(np.array(tab.model), NODAL_RIM_MODELS)
     # Clutter: a partial circle, or one much weaker than the others (a ring of haze, a shadow),
     # is easily spurious; one hugging a nodal rim is likely the rim's own sand or clamp ring.
-    rel = meas.strength / max(float(np.median(meas.strength)), 1e-9) if J else meas.strength
+    rel = _relative_strength(meas.strength)
     clutter = 0.02 + 0.5 * (1.0 - meas.coverage) + 0.3 * np.clip(1.0 - rel / 0.7, 0.0, 1.0)  # (J,)
     # Likewise sand ringing a centre bolt or clamped hub (the plate is held still there) is not
     # a nodal circle of the centre-held plate's convention.
@@ -617,7 +645,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # The posterior only ranks the modes we know; a pattern that fits its best mode badly
     # (a missed interior circle, an unexplained strong circle, a radius several sigma off) may
     # be none of them, so the confidence also carries how clean the fit is.
-    strong = (meas.coverage >= 0.5) & (meas.strength > 0)
+    strong = (meas.coverage >= 0.5) & (meas.strength > 0) \
+        & (_relative_strength(meas.strength) >= STRONG_REL)
     n_missed_inner = sum(1 for k in missed if 0.12 <= pr[k] <= 0.94)
     fit = (0.75 ** n_missed_inner) * (0.8 ** sum(1 for j in extra_idx if strong[j]))
     if zs:

@@ -345,3 +345,48 @@ def test_rim_band_is_read_both_ways(model, m, n):
                                  radii_std_over_a=meas.radii_std_over_a[kept], clamp_ring=meas.clamp_ring))
     if model != "clamped-plate":
         assert (plain.m, plain.n) != (m, n)
+
+
+@pytest.mark.parametrize("m,n", [(2, 1), (4, 2), (5, 3)])
+def test_centre_bolt_names_the_centre_held_plate(m, n):
+    """Free and centre-held plates share labels; a bolt seen at the centre tips the model,
+    none seen leaves it as it was (most bolts hide under sand)."""
+    rng = np.random.default_rng(m * 7 + n)
+    _, meas = _measure("centre-held-plate", m, n, rng, hub_ratio=0.05, ring=False)
+    without = identify(meas)
+    meas.centre_bolt = True
+    bolt = identify(meas)
+    assert (bolt.m, bolt.n) == (m, n)
+    assert bolt.model == "centre-held-plate"
+    assert bolt.model_confidence > without.model_confidence + 0.2
+    meas.centre_bolt = False
+    assert identify(meas).model_confidence == pytest.approx(without.model_confidence, abs=1e-9)
+
+
+@pytest.mark.parametrize("model,m,n", [("simply-supported-plate", 1, 2), ("centre-held-plate", 5, 2),
+                                       ("clamped-membrane", 3, 3)])
+def test_faint_ghost_rings_do_not_hide_the_mode(model, m, n):
+    """Several rings at a fifth of the real lines' strength (haze, sand on a second mode's
+    lines): the mode is still named, not taken for a superposition; as strong as the real
+    lines, the same rings make it not_a_single_mode or another mode."""
+    rng = np.random.default_rng(m * 11 + n)
+    mode, meas = _measure(model, m, n, rng, hub_ratio=0.05 if model == "centre-held-plate" else None)
+    true_r = np.array(mode.circle_radii_over_a)
+    ghosts = np.array([g for g in (0.15, 0.3, 0.47, 0.62, 0.8)
+                       if np.min(np.abs(true_r - g)) > 0.05])[:3]
+    order = np.argsort(np.concatenate([meas.radii_over_a, ghosts]))
+    k = len(meas.radii_over_a)
+
+    def with_ghosts(strength):
+        s = np.concatenate([np.ones(k), np.full(len(ghosts), strength)])
+        return Measurement(m_scores=meas.m_scores,
+                           radii_over_a=np.concatenate([meas.radii_over_a, ghosts])[order],
+                           radii_std_over_a=np.full(k + len(ghosts), SIGMA)[order],
+                           coverage=np.full(k + len(ghosts), 0.95), strength=s[order],
+                           rim_is_nodal=meas.rim_is_nodal, centre_blob=meas.centre_blob,
+                           clamp_ring=meas.clamp_ring)
+
+    faint = identify(with_ghosts(0.2))
+    assert faint.status == "ok" and (faint.m, faint.n) == (m, n)
+    strong = identify(with_ghosts(1.0))
+    assert strong.status == "not_a_single_mode" or (strong.m, strong.n) != (m, n)
