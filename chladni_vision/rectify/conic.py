@@ -60,8 +60,8 @@ def fit_conic(pts) -> np.ndarray | None:
     if not s > 0:
         return None
     x, y = ((p - o) / s).T
-    D1 = np.c_[x * x, x * y, y * y]
-    D2 = np.c_[x, y, np.ones_like(x)]
+    D1 = np.column_stack((x * x, x * y, y * y))      # column_stack: np.c_ costs ~20 us a call
+    D2 = np.column_stack((x, y, np.ones_like(x)))
     S1, S2, S3 = D1.T @ D1, D1.T @ D2, D2.T @ D2
     try:
         T = -np.linalg.solve(S3, S2.T)
@@ -87,11 +87,18 @@ def fit_conic(pts) -> np.ndarray | None:
 
 def ellipse_distance(e, pts) -> np.ndarray:
     """Approximate geometric distance (px) of points to an ellipse (Sampson-like, first order)."""
-    C = conic_from_ellipse(e)
-    p = np.c_[np.asarray(pts, float).reshape(-1, 2), np.ones(len(pts))]
-    f = np.einsum("ij,jk,ik->i", p, C, p)
-    g = 2 * (p @ C)[:, :2]
-    return f / np.maximum(np.linalg.norm(g, axis=1), 1e-12)
+    xc, yc, a, b, th = e
+    c, s = math.cos(math.radians(th)), math.sin(math.radians(th))
+    ia, ib = 1.0 / a ** 2, 1.0 / b ** 2
+    # The conic's quadratic form about the centre, written out (called thousands of times per
+    # photo: no 3x3 conic, homogeneous copy or einsum).
+    m00, m01, m11 = c * c * ia + s * s * ib, c * s * (ia - ib), s * s * ia + c * c * ib
+    p = np.asarray(pts, float).reshape(-1, 2)
+    dx, dy = p[:, 0] - xc, p[:, 1] - yc
+    g0 = m00 * dx + m01 * dy
+    g1 = m01 * dx + m11 * dy
+    f = dx * g0 + dy * g1 - 1.0
+    return f / np.maximum(2 * np.hypot(g0, g1), 1e-12)
 
 
 def _rotation_to_z(n) -> np.ndarray:

@@ -83,21 +83,23 @@ def _ellipse_points(e, n: int):
     y = yc + a * ca * s + b * sa * c
     nx, ny = b * ca * c - a * sa * s, b * ca * s + a * sa * c   # outward normal (gradient of the implicit form)
     L = np.hypot(nx, ny)
-    return np.c_[x, y], np.c_[nx / L, ny / L], t
+    return np.column_stack((x, y)), np.column_stack((nx / L, ny / L)), t
 
 
 def _sample(img, pts):
     """Bilinear samples of a float32 (or uint8, returned as float) image at (..., 2) points."""
     import cv2
 
-    p = np.asarray(pts, np.float32)
-    shp = p.shape[:-1]
-    p = p.reshape(-1, 2)
-    m = len(p)
+    pts = np.asarray(pts)
+    shp = pts.shape[:-1]
+    m = int(np.prod(shp))
     cols = 1024                                   # remap wants maps under 32767 px per side
     rows = max(1, -(-m // cols))
     if rows > 1:
-        p = np.concatenate([p, np.zeros((rows * cols - m, 2), np.float32)])
+        p = np.zeros((rows * cols, 2), np.float32)   # padded in place, one cast
+        p[:m] = pts.reshape(-1, 2)
+    else:
+        p = pts.reshape(-1, 2).astype(np.float32)
     p = p.reshape(rows, -1, 2)
     out = cv2.remap(img, p[..., 0], p[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(-1)[:m].reshape(shp).astype(np.float32)
@@ -183,12 +185,13 @@ def _support(E: _Edges, e, tol: float):
     P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
     xi = np.clip(np.rint(P[..., 0]).astype(np.intp), 0, w - 1)
     yi = np.clip(np.rint(P[..., 1]).astype(np.intp), 0, h - 1)
-    cos = E.ux[yi, xi] * nrm[:, None, 0] + E.uy[yi, xi] * nrm[:, None, 1]
-    hit = (E.edges[yi, xi] > 0) & (np.abs(cos) > 0.85) & vis[:, None]
+    lin = yi * w + xi                            # one flat index for the three lookups
+    cos = E.ux.ravel()[lin] * nrm[:, None, 0] + E.uy.ravel()[lin] * nrm[:, None, 1]
+    hit = (E.edges.ravel()[lin] > 0) & (np.abs(cos) > 0.85) & vis[:, None]
     any_hit = hit.any(axis=1)
     j = np.argmax(hit, axis=1)                   # the nearest hit (offsets are sorted by |o|)
     r = np.flatnonzero(any_hit)
-    q = np.c_[xi[r, j[r]], yi[r, j[r]]].astype(np.float64)
+    q = np.column_stack((xi[r, j[r]], yi[r, j[r]])).astype(np.float64)
     sg = np.sign(cos[r, j[r]])
     nv = int(vis.sum())
     return q, sg, (len(r) / nv if nv else 0.0), float(vis.mean())
@@ -243,13 +246,22 @@ def _arcs(E: _Edges, min_len: int, max_arcs: int):
     arcs = []
     for x, y in zip(np.split(xs, cuts), np.split(ys, cuts)):
         st = max(1, len(x) // 200)
-        arcs.append(np.c_[x[::st], y[::st]].astype(np.float64))
+        arcs.append(np.column_stack((x[::st], y[::st])).astype(np.float64))
     return arcs
+
+
+def _p90(v) -> float:
+    """np.percentile(v, 90) (linear interpolation) without its per-call overhead."""
+    v = np.sort(v)
+    pos = 0.9 * (len(v) - 1)
+    i = int(pos)
+    j = min(i + 1, len(v) - 1)
+    return float(v[i] + (v[j] - v[i]) * (pos - i))
 
 
 def _fits(e, parts, tol=2.0) -> bool:
     for q in parts:
-        if np.percentile(np.abs(ellipse_distance(e, q[:: max(1, len(q) // 40)])), 90) > tol:
+        if _p90(np.abs(ellipse_distance(e, q[:: max(1, len(q) // 40)]))) > tol:
             return False
     return True
 
@@ -300,7 +312,8 @@ def _radial_profiles(img, e, s_lo, n, step_px=0.5, s_hi=1.0):
     L = np.hypot(*(pts - c).T)
     ds = step_px / float(L.min())
     s = np.arange(s_hi, s_lo, -ds)
-    P = c + s[None, :, None] * (pts - c)[:, None, :]
+    P = s[None, :, None] * (pts - c)[:, None, :]
+    P += c                                        # in place: one (n, m, 2) temporary less
     return s, _sample(img, P), L, pts
 
 
@@ -312,6 +325,17 @@ def _first_departure(prof, ref, tau, allowed):
     j = np.argmax(two, axis=1)
     j[~two.any(axis=1)] = -1
     return j
+
+
+def _row_medians(prof, mask):
+    """np.median(prof[i][mask[i]]) for every row at once (NaN for an empty row): the masked
+    values sorted to the front of each row (the rest set to +inf), the middle one or two taken."""
+    k = mask.sum(axis=1)
+    v = np.sort(np.where(mask, prof, np.inf), axis=1)
+    lo = np.take_along_axis(v, np.maximum((k - 1) // 2, 0)[:, None], axis=1)[:, 0]
+    hi = np.take_along_axis(v, np.maximum(k // 2, 0)[:, None], axis=1)[:, 0]
+    med = np.where(k % 2 == 1, lo, (lo + hi) / 2)
+    return np.where(k > 0, med, np.nan)
 
 
 def _ring_inner(img, outer, n=180):
@@ -326,9 +350,9 @@ def _ring_inner(img, outer, n=180):
     band = (px >= 2.0) & (px <= 5.0)                  # just inside the outer edge: clear of blur and bolts
     if band.sum(axis=1).min() < 3:
         return None
-    ref = np.array([np.median(p[b]) for p, b in zip(prof, band)])
+    ref = _row_medians(prof, band)
     dev = np.abs(prof - ref[:, None])
-    sig = 1.4826 * float(np.median(np.concatenate([d[b] for d, b in zip(dev, band)])))
+    sig = 1.4826 * float(np.median(dev[band]))      # row-major: the same values as row by row
     tau = max(8.0, 4.0 * sig)
     j = _first_departure(prof, ref, tau, px > 5.0)
     good = j > 0
@@ -347,7 +371,7 @@ def _ring_inner(img, outer, n=180):
     # on a plate, whose level on both sides is the plate's).
     depth = (k[:, None] - s[None, :]) * L[:, None]    # px inside the found edge
     win = (depth >= max(2.0, 0.03 * e[3])) & (depth <= 0.15 * e[3])
-    ins = np.array([np.median(p[w_]) if w_.any() else np.nan for p, w_ in zip(prof, win)])
+    ins = _row_medians(prof, win)
     contrast = np.abs(ins - ref)
     sustained = np.nanmean(np.where(good, contrast > tau, np.nan))
     if not sustained >= 0.6:
@@ -649,7 +673,7 @@ def _ransac_conics(q, tol, rng, iters):
     if not sc > 0:
         return None
     x, y = ((q - o) / sc).T
-    D = np.c_[x * x, x * y, y * y, x, y, np.ones_like(x)]            # (N, 6)
+    D = np.column_stack((x * x, x * y, y * y, x, y, np.ones_like(x)))   # (N, 6)
     idx = np.argpartition(rng.random((iters, len(q))), 6, axis=1)[:, :6]   # 6 distinct points each
     _, _, Vt = np.linalg.svd(D[idx])                                # (iters, 6, 6)
     A, B, C, Dd, E, F = Vt[:, -1, :].T                              # conic coefficients
