@@ -67,6 +67,9 @@ PATTERN_MIN = 0.05
 #: The reported m scoring this much below the best m (the radii overrode the diameters):
 #: confidence x M_OVERRULED_FACTOR.
 M_OVERRULED_MARGIN, M_OVERRULED_FACTOR = 0.3, 0.4
+#: A reported m >= 1 that is not the number of diameters geometry traced (when it traced
+#: any: "none seen" is weak evidence, see M0_MAX_GAIN): confidence x M_UNCOUNTED_FACTOR.
+M_UNCOUNTED_FACTOR = 0.3
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
 #: not_a_single_mode (verify.two_mode_fit; threshold chosen on 240 renders, checked on 200
@@ -662,6 +665,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         others = [v for k, v in meas.m_scores.items() if k != best_m]
         if others and meas.m_scores.get(best_m, 0.0) < max(others) - M_OVERRULED_MARGIN:
             fit *= M_OVERRULED_FACTOR
+    if best_m >= 1 and counted_m is not None and counted_m >= 1 and counted_m != best_m:
+        fit *= M_UNCOUNTED_FACTOR
     two = None
     if two_mode is not None:
         two = two_mode((best_model, best_m, best_n, tab.hub[best_i]), pattern_phi)

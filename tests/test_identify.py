@@ -182,17 +182,20 @@ def test_centre_held_free_edge_named_as_free_edge(m, n):
 
 
 def test_calibrated_confidence_on_a_noisy_population():
-    """Wrong answers (missed circles, misleading m evidence, spurious circles) sit below the
-    confidence of 95 % of the right ones for most of them."""
+    """Wrong answers (missed circles, spurious circles) sit below the confidence of 95 % of the
+    right ones for most of them; where the radii overrule the counted diameters (misleading m
+    evidence) the label is still found, with a doubtful confidence (on renders such overrules
+    were mostly wrong: identify.M_UNCOUNTED_FACTOR)."""
     rng = np.random.default_rng(11)
-    conf, right = [], []
+    conf, right, misled = [], [], []
     for _ in range(300):
         model = physics.CIRCULAR_MODELS[rng.integers(6)]
         # Patterns with circles (without any, the label rests on the cues alone: tested below).
         mode = [md for md in physics.ladder(model, max_m=6, max_n=4) if md.nodal_circles][rng.integers(16)]
         drop = [int(rng.integers(mode.nodal_circles))] if mode.nodal_circles > 1 and rng.random() < 0.15 else []
         _, meas = _measure(model, mode.m, mode.n, rng, drop=drop, m_weight=float(rng.uniform(0.6, 0.95)))
-        if rng.random() < 0.1:
+        misled.append(rng.random() < 0.1)
+        if misled[-1]:
             # misleading angular evidence: m + 1 scores above the true m
             meas = Measurement(m_scores={**meas.m_scores, mode.m + 1: meas.m_scores[mode.m] + 0.05},
                                radii_over_a=meas.radii_over_a,
@@ -201,11 +204,16 @@ def test_calibrated_confidence_on_a_noisy_population():
         idf = identify(meas)
         conf.append(idf.confidence)
         right.append((idf.m, idf.n) == (mode.m, mode.n))
-    conf, right = np.array(conf), np.array(right)
+    conf, right, misled = np.array(conf), np.array(right), np.array(misled)
     assert right.mean() > 0.95
-    t = np.percentile(conf[right], 5)
-    assert np.mean(conf[~right] >= t) <= 0.35
-    assert np.median(conf[~right]) < np.median(conf[right]) - 0.3
+    clean = ~misled
+    t = np.percentile(conf[right & clean], 5)
+    wrong = conf[~right]
+    assert wrong.size >= 3 and np.mean(wrong >= t) <= 0.35
+    assert np.median(wrong) < np.median(conf[right & clean]) - 0.3
+    # Overruled by the radii: mostly still right, never as sure as an agreeing pattern.
+    assert right[misled].mean() > 0.8
+    assert np.median(conf[misled]) < np.median(conf[clean & right]) - 0.3
 
 
 def test_from_geometry_duck_typing():
