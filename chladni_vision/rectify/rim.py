@@ -1035,14 +1035,19 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
         details["centre_uncertainty_focal"] = focal_term
     details["centre_uncertainty_tilt"] = tilt_term
     focal_term = math.hypot(focal_term, tilt_term)
-    rect = Rectification(ok=True, method="rim", H_plate_from_img=H / H[2, 2], camera=cam,
-                         residual_px=rim.residual_px, rim_ellipse_px=rim.ellipse,
-                         radius_mm=float(radius_mm) if radius_mm else None,
-                         units="mm" if radius_mm else "radius", details=details)
-    rect = finish(rect)
+    rect = _rim_rectification(H, cam, rim, radius_mm, details)
+    _uncertainty(rect, rim, scale, focal_term)
+    return rect
+
+
+def _rim_rectification(H, cam, rim, radius_mm, details):
+    """The finished rim Rectification for H (undistorted px -> plate), with its residual in mm."""
+    rect = finish(Rectification(ok=True, method="rim", H_plate_from_img=H / H[2, 2], camera=cam,
+                                residual_px=rim.residual_px, rim_ellipse_px=rim.ellipse,
+                                radius_mm=float(radius_mm) if radius_mm else None,
+                                units="mm" if radius_mm else "radius", details=details))
     if rect.plate_radius_px and rim.residual_px is not None and radius_mm:
         rect.residual_mm = float(rim.residual_px * radius_mm / rect.plate_radius_px)
-    _uncertainty(rect, rim, scale, focal_term)
     return rect
 
 
@@ -1071,12 +1076,6 @@ def _finish_affine(C, pts_u, cam, rim, radius_mm, scale, details, K):
     details.update(model="affine", tilt_deg=math.degrees(math.acos(min(1.0, e_u[3] / e_u[2]))),
                    camera_assumed=cam is None, rim_coverage=rim.coverage, rim_residual_px=rim.residual_px,
                    affine_perspective_shift=shift, pose_ambiguous=False)
-    rect = Rectification(ok=True, method="rim", H_plate_from_img=H / H[2, 2], camera=cam,
-                         residual_px=rim.residual_px, rim_ellipse_px=rim.ellipse,
-                         radius_mm=float(radius_mm) if radius_mm else None,
-                         units="mm" if radius_mm else "radius", details=details)
-    rect = finish(rect)
-    if rect.plate_radius_px and rim.residual_px is not None and radius_mm:
-        rect.residual_mm = float(rim.residual_px * radius_mm / rect.plate_radius_px)
+    rect = _rim_rectification(H, cam, rim, radius_mm, details)
     _uncertainty(rect, rim, scale, 1.25 * shift)
     return rect
