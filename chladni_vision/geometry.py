@@ -332,6 +332,65 @@ def m_evidence(scores: dict, *, min_score: float = M_MIN_SCORE):
     return out, {k: float(v) for k, v in zip(ks, p)}
 
 
+#: A lone diameter (m = 1) seen by a comb of k >= 3 lines at this fraction of its own score is in
+#: doubt: one line pair explains at most ~1/sqrt(k) of a k-comb (measured <= 0.68 for true m = 1
+#: on seeded renders, 0.72..0.96 when one of 3..5 faint diameters was the one traced; the
+#: ramp starts below that maximum, the doubt is partial there).
+LONE_COMB_RATIO = (0.60, 0.74)
+#: ... and a 2-comb at this fraction (it shares the line pair: ~0.65..0.9 for true m = 1).
+LONE_COMB2_RATIO = (0.90, 1.0)
+
+
+def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=()) -> dict:
+    """Doubt in [0, 1] that a single traced diameter really means m = 1.
+
+    Physics: a mode with m >= 1 has m diameters of similar strength, 180/m apart. One line pair
+    alone is m = 1 only when the combs of more lines do not explain the angular profile nearly
+    as well (faint further diameters of an m = 3 pattern, one of them traced), and when the line
+    is not a partial streak weaker than the ring structure (an m = 0 pattern with a ragged band
+    or streak through the centre, seen over part of its length). Returns {doubt, rival_m (the
+    comb or 0 the doubt points to), comb_ratio, coverage, strength_over_circles}.
+    """
+    s1 = float(m_scores.get(1, 0.0))
+    out = dict(doubt=0.0, rival_m=None, comb_ratio=None, coverage=None, strength_over_circles=None)
+    if s1 <= 0:
+        return out
+    d_comb, rival, best_ratio = 0.0, None, 0.0
+    for k, v in m_scores.items():
+        if k < 2:
+            continue
+        ratio = float(v) / s1
+        lo, hi = LONE_COMB2_RATIO if k == 2 else LONE_COMB_RATIO
+        d = float(np.clip((ratio - lo) / (hi - lo), 0.0, 1.0))
+        best_ratio = max(best_ratio, ratio if k >= 3 else 0.0)
+        if d > d_comb:
+            d_comb, rival = d, int(k)
+    out["comb_ratio"] = best_ratio
+    d_weak = 0.0
+    if diameter is not None:
+        out["coverage"] = float(diameter.coverage)
+        cs = [c for c in circle_strengths if c > 0]
+        if cs:
+            rel = float(diameter.strength) / float(np.median(cs))
+            out["strength_over_circles"] = rel
+            # a partial line weaker than the rings: a streak or ragged band, not a diameter
+            if rel < 1.0:
+                d_weak = float(np.clip((0.75 - diameter.coverage) / 0.15, 0.0, 1.0))
+    if d_weak > d_comb:
+        out.update(doubt=d_weak, rival_m=0)
+    elif d_comb > 0:
+        out.update(doubt=d_comb, rival_m=rival)
+    return out
+
+
+def _softmax_scores(m_scores: dict) -> dict:
+    ks = sorted(m_scores)
+    z = M_SHARPNESS * np.array([m_scores[k] for k in ks])
+    p = np.exp(z - z.max())
+    p /= p.sum()
+    return {k: float(v) for k, v in zip(ks, p)}
+
+
 def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over_a=(0.15, 0.95),
                    exclude=None, rng=None, min_height: float = 0.08,
                    width_over_a: float | None = None) -> list:
@@ -752,6 +811,20 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         circles.append(c)
     circles.sort(key=lambda c: c.radius_over_a)
     details["rim_band_circles_over_a"] = rim_band
+    # A lone diameter: doubt when combs of more lines explain the profile nearly as well, or
+    # when it is a partial line weaker than the rings; its score drops toward the rival's
+    # (m itself stays: the traced line is real), so the posterior is split.
+    if m == 1:
+        lone = lone_diameter_doubt(m_scores, diameters[0] if diameters else None,
+                                   [c.strength for c in circles])
+        if lone["doubt"] > 0 and lone["rival_m"] is not None:
+            s1, alt = m_scores[1], m_scores.get(lone["rival_m"], 0.0)
+            if alt < s1:
+                m_scores = dict(m_scores)
+                m_scores[1] = float(s1 - lone["doubt"] * (s1 - alt))
+                m_post = _softmax_scores(m_scores)
+                details["m_posterior"] = m_post
+        details["lone_diameter"] = lone
     # A ring just beyond a line width from the centre (or the bolt): a single line through the
     # centre covers few of its angles, a blob all of them.
     c0 = r_in + max(0.02, width)

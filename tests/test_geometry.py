@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from chladni_vision.geometry import (M_MIN_SCORE, M_SHARPNESS, NodalGeometry, Polar,
-                                     diameter_scores, m_evidence, measure, nodal_evidence, pick_m,
-                                     polar_warp, radial_profile)
+                                     NodalDiameter, diameter_scores, lone_diameter_doubt,
+                                     m_evidence, measure, nodal_evidence, pick_m, polar_warp,
+                                     radial_profile)
 from chladni_vision.segment import segment
 from sandbed import sand_top_view
 
@@ -41,6 +42,39 @@ def test_diameter_scores_pick_the_comb(m):
     assert pick_m(scores) == m
     assert abs((angles[m] - first + 90 / m) % (180 / m) - 90 / m) < 0.5
     assert scores[m] > 0.7 and purity[m] > 0.5
+
+
+def _line_profiles(angles_deg, amplitudes, seed, width_deg=2.0, noise=0.1):
+    rng = np.random.default_rng(seed)
+    th = np.arange(720) * 0.5
+    prof = np.zeros((3, th.size))
+    for a, amp in zip(angles_deg, amplitudes):
+        for ray in (a, a + 180.0):
+            d = np.abs((th - ray + 180) % 360 - 180)
+            prof += amp * np.exp(-0.5 * (d / width_deg) ** 2)
+    return prof + rng.normal(0, noise, prof.shape)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_lone_diameter_of_faint_m3_lines_is_in_doubt(seed):
+    # m = 3 with one line traced strongly and the other two at 60 deg faint: the 1-comb wins,
+    # but the 3-comb explains the profile nearly as well
+    s3, *_ = diameter_scores(_line_profiles([20.0, 80.0, 140.0], [1.0, 0.3, 0.3], seed))
+    lone3 = lone_diameter_doubt(m_evidence(s3)[0])
+    assert pick_m(s3) == 1 and lone3["doubt"] > 0.9 and lone3["rival_m"] == 3
+    # a true m = 1 (one line pair, bare elsewhere) keeps its evidence
+    s1, *_ = diameter_scores(_line_profiles([20.0], [1.0], seed))
+    lone1 = lone_diameter_doubt(m_evidence(s1)[0])
+    assert pick_m(s1) == 1 and lone1["doubt"] == 0.0
+
+
+def test_a_partial_line_weaker_than_the_rings_is_in_doubt():
+    scores = {0: 0.2, 1: 0.3, 2: 0.15, 3: 0.12}
+    streak = NodalDiameter(angle_deg=30.0, strength=0.2, coverage=0.55)
+    lone = lone_diameter_doubt(scores, streak, [0.35, 0.4])
+    assert lone["doubt"] == 1.0 and lone["rival_m"] == 0
+    strong = NodalDiameter(angle_deg=30.0, strength=0.5, coverage=0.55)   # rings fainter
+    assert lone_diameter_doubt(scores, strong, [0.35, 0.4])["doubt"] == 0.0
 
 
 def test_diameter_scores_on_noise_pick_nothing():
