@@ -28,6 +28,8 @@ from . import physics
 
 #: Polar grid of the check (angles x radii over [0, 1] a): coarse, it is a shape comparison.
 N_THETA, N_R = 360, 160
+#: Candidates per block of two_mode_fit (its arrays then fit in a core's cache).
+CHUNK = 2
 #: Radii left out: the dead centre (a bolt, a hub, a sand blob) and the last rim band.
 R_MIN, R_MAX = 0.06, 0.985
 
@@ -85,6 +87,20 @@ def template(model: str, m: int, n: int, r_over_a, theta_rad, *, width_over_a: f
     return np.exp(-0.5 * (d / sig) ** 2)
 
 
+def _template_cols(model, m, n, r, theta_rad, cols, width_over_a, hub_ratio, nu) -> np.ndarray:
+    """template(...)[:, cols] at phi = 0, computed on those columns only and in squares
+    (d^2 = u^2 / |grad u|^2: no square root): the pattern check's inner loop."""
+    n_r = len(r)
+    R, dR = _radial(model, int(m), int(n), hub_ratio, float(nu), n_r)
+    R, dR, rr = R[cols], dR[cols], np.maximum(r, 0.5 / n_r)[cols]
+    c2, s2 = np.cos(m * theta_rad) ** 2, np.sin(m * theta_rad) ** 2
+    g2 = c2[:, None] * (dR * dR)[None, :] + s2[:, None] * ((m * R / rr) ** 2)[None, :]
+    k = -0.5 / (max(width_over_a, 0.01) / 2.5) ** 2
+    x = c2[:, None] * (k * R * R)[None, :]
+    np.divide(x, np.maximum(g2, 1e-18, out=g2), out=x)
+    return np.exp(x, out=x)
+
+
 def pattern_scores(pe: PolarEvidence, hypotheses, *, nu: float = 0.3) -> list:
     """[(score, phi_deg)] per hypothesis (model, m, n, hub_ratio): the best Pearson correlation
     over orientations of the mode's template with the evidence (area-weighted, valid samples,
@@ -105,7 +121,7 @@ def pattern_scores(pe: PolarEvidence, hypotheses, *, nu: float = 0.3) -> list:
     FE = np.fft.rfft(Ec, axis=0)
     out = []
     for model, m, n, hub in hypotheses:
-        T = template(model, m, n, r, th, width_over_a=pe.width_over_a, hub_ratio=hub, nu=nu)[:, sel]
+        T = _template_cols(model, m, n, r, th, sel, pe.width_over_a, hub, nu)
         # Weighted mean and norm of T over the valid samples barely change with a rotation
         # (the invalid samples are few): take them at phi = 0.
         t_mean = (w * T).sum() / W
@@ -173,7 +189,7 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
     the gradient of the in-phase and quadrature parts combined). Candidates: the same model's
     neighbours (m +- 1, n +- 1) at n_phi orientations and the degenerate partner (m, n)
     rotated by 90 / m degrees; weights w and phases as given. On a grid reduced by ``step``
-    (120 x 54 at 3): ~30-60 ms.
+    (120 x 54 at 3), every mix as a linear combination of three field products: ~10-15 ms.
     """
     model, m1, n1, hub = hypothesis
     r = pe.r_over_a[::step]
@@ -190,34 +206,83 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
     e_norm = math.sqrt(float((w * Ec * Ec).sum()))
     if e_norm <= 0:
         return TwoModeFit(0.0, 0.0)
-    sig2 = (max(pe.width_over_a, 0.01) / 2.5) ** 2
+    k_exp = -0.5 / (max(pe.width_over_a, 0.01) / 2.5) ** 2
+    wf, wEc = w.ravel(), (w * Ec).ravel()
+    sum_wEc = float(wEc.sum())
+    wv = np.stack([wf, wEc], axis=1)
 
-    def corr(d2):
-        T = np.exp(-0.5 * d2[:, sel] / sig2)
-        Tc = T - (w * T).sum() / W
-        t_norm = math.sqrt(float((w * Tc * Tc).sum()))
-        return float((w * Ec * Tc).sum() / (e_norm * t_norm)) if t_norm > 0 else 0.0
+    def corr_many(x):
+        """Weighted Pearson correlation with the evidence of each template exp(x) (x = -d^2 /
+        2 s^2, a stack (K, samples), overwritten): three dot products each, no centred copies."""
+        T = np.exp(x, out=x)
+        s13 = T @ wv
+        s1, s3 = s13[:, 0], s13[:, 1]
+        s2 = np.square(T, out=T) @ wf
+        t_norm = np.sqrt(np.maximum(s2 - s1 * s1 / W, 0.0))
+        num = s3 - s1 / W * sum_wEc
+        return np.where(t_norm > 0, num / (e_norm * np.where(t_norm > 0, t_norm, 1.0)), 0.0)
 
     phi1 = float(phi_deg or 0.0)
-    u1, g1r, g1t = _fields(model, m1, n1, hub, nu, r, th, phi1)
-    single = corr(u1 ** 2 / np.maximum(g1r ** 2 + g1t ** 2, 1e-18))
+    u1, g1r, g1t = (x[:, sel].ravel() for x in _fields(model, m1, n1, hub, nu, r, th, phi1))
+    G1 = g1r ** 2 + g1t ** 2
+    single = float(corr_many((k_exp * u1 ** 2 / np.maximum(G1, 1e-18))[None])[0])
     best = TwoModeFit(single, single)
-    cands = []
+    groups = []         # (m2, n2, [phi2, ...]) in the order the candidates are tried
     for m2 in (m1 - 1, m1, m1 + 1):
         for n2 in (n1 - 1, n1, n1 + 1):
             if m2 < 0 or (m2, n2) == (m1, n1) or not _has_mode(model, m2, n2, hub, nu):
                 continue
-            cands += [(m2, n2, 0.0)] if m2 == 0 else [(m2, n2, k * 360.0 / m2 / n_phi) for k in range(n_phi)]
+            groups.append((m2, n2, [0.0] if m2 == 0 else [k * 360.0 / m2 / n_phi for k in range(n_phi)]))
     if m1 > 0:
-        cands.append((m1, n1, phi1 + 90.0 / m1))
-    for m2, n2, phi2 in cands:
-        u2, g2r, g2t = _fields(model, m2, n2, hub, nu, r, th, phi2)
-        for ph in phases_deg:
-            cp, sp = math.cos(math.radians(ph)), math.sin(math.radians(ph))
-            for wt in weights:
-                a2 = (u1 + wt * cp * u2) ** 2 + (wt * sp * u2) ** 2
-                g2 = (g1r + wt * cp * g2r) ** 2 + (g1t + wt * cp * g2t) ** 2 + (wt * sp) ** 2 * (g2r ** 2 + g2t ** 2)
-                c = corr(a2 / np.maximum(g2, 1e-18))
-                if c > best.pair:
-                    best = TwoModeFit(single, c, (int(m2), int(n2)), float(wt), float(ph), float(phi2 % 360.0))
+        groups.append((m1, n1, [phi1 + 90.0 / m1]))
+    # A^2 = u1^2 + 2 w cos u1 u2 + w^2 u2^2 and |grad|^2 likewise: per candidate three products
+    # of the fields, then every (phase, weight) mix of it as a linear combination of them.
+    combos = [(ph, wt) for ph in phases_deg for wt in weights]
+    kc = [wt * math.cos(math.radians(ph)) for ph, wt in combos]
+    # rows: coefficients of (u1^2, u1 u2, u2^2) in A^2 (times -1 / 2 s^2) and of the like
+    # gradient products in |grad|^2
+    ca = k_exp * np.array([[1.0, 2 * k, wt * wt] for k, (ph, wt) in zip(kc, combos)])
+    cg = np.array([[1.0, 2 * k, wt * wt] for k, (ph, wt) in zip(kc, combos)])
+    # Every candidate's fields at once, (candidates, samples); then all the mixes in two
+    # matrix products: rows of x (combo, candidate) = -A^2 / 2 s^2, of g2 = |grad|^2.
+    rr = np.maximum(r, 0.5 / len(r))[sel]
+    cand = [(m2, n2, p) for m2, n2, phis in groups for p in phis]
+    if not cand:
+        return best
+    Rs, dRs, Rt = [], [], []
+    for m2, n2, phis in groups:
+        R, dR = _radial(model, int(m2), int(n2), hub, float(nu), len(r))
+        Rs += [R[sel]] * len(phis)
+        dRs += [dR[sel]] * len(phis)
+        Rt += [-m2 * R[sel] / rr] * len(phis)
+    ang = np.array([m2 for m2, n2, p in cand], float)[:, None] \
+        * (th[None, :] - np.array([math.radians(p) for m2, n2, p in cand])[:, None])
+    c, s = np.cos(ang)[:, :, None], np.sin(ang)[:, :, None]
+    K = len(cand)
+    u2 = (c * np.array(Rs)[:, None, :]).reshape(K, -1)
+    g2r = (c * np.array(dRs)[:, None, :]).reshape(K, -1)
+    g2t = (s * np.array(Rt)[:, None, :]).reshape(K, -1)
+    cs = np.empty((K, len(combos)))
+    for j in range(0, K, CHUNK):          # chunks small enough to stay in the cache
+        k = slice(j, min(K, j + CHUNK))
+        basis = np.empty((3, k.stop - j, u2.shape[1]))
+        basis[0] = u1 ** 2
+        np.multiply(u1, u2[k], out=basis[1])
+        np.multiply(u2[k], u2[k], out=basis[2])
+        x = (ca @ basis.reshape(3, -1)).reshape(len(combos) * (k.stop - j), -1)
+        basis[0] = G1
+        basis[1] = g1r * g2r[k] + g1t * g2t[k]
+        basis[2] = g2r[k] * g2r[k] + g2t[k] * g2t[k]
+        g2 = (cg @ basis.reshape(3, -1)).reshape(len(combos) * (k.stop - j), -1)
+        np.maximum(g2, 1e-18, out=g2)
+        np.divide(x, g2, out=x)
+        cs[k] = corr_many(x).reshape(len(combos), k.stop - j).T
+    cs = cs.ravel()                                         # in the order (candidate, combo)
+    # first of the best (within rounding: mirror-image mixes tie exactly)
+    i = int(np.argmax(cs >= cs.max() - 1e-12))
+    if cs.max() > single:
+        m2, n2, phi2 = cand[i // len(combos)]
+        ph, wt = combos[i % len(combos)]
+        best = TwoModeFit(single, float(cs[i]), (int(m2), int(n2)), float(wt), float(ph),
+                          float(phi2 % 360.0))
     return best

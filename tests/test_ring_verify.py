@@ -125,3 +125,46 @@ def test_two_modes_mixed_are_explained_better_by_two(second, weight, phase):
     # Which neighbour is mixed in is a hint (a coarse search: 6 orientations, 2 weights).
     if second == (3, 2):
         assert fit.second == second, fit
+
+
+def test_two_mode_fit_is_the_best_mix_evaluated_one_at_a_time():
+    """The stacked search equals the docstring's formula evaluated mix by mix (a brute-force
+    reference on the same reduced grid): same best mix, same correlations to 1e-9."""
+    from chladni_vision.verify import R_MAX, R_MIN, _fields, _has_mode, two_mode_fit
+
+    model, m1, n1, phi1 = "clamped-plate", 2, 2, 20.0
+    pe = _two_mode_pattern(model, m1, n1, phi1, 1, 2, 47.0, 0.5, 90.0, noise=0.2)
+    fit = two_mode_fit(pe, (model, m1, n1, None), phi1)
+    r, th = pe.r_over_a[::3], np.deg2rad(pe.theta_deg[::3])
+    sel = (r >= R_MIN) & (r <= R_MAX)
+    E = pe.values[::3, ::3].astype(float)[:, sel]
+    w = np.broadcast_to(r[sel], E.shape)
+    Ec = E - (w * E).sum() / w.sum()
+    s2 = (pe.width_over_a / 2.5) ** 2
+
+    def corr(d2):
+        T = np.exp(-0.5 * d2[:, sel] / s2)
+        Tc = T - (w * T).sum() / w.sum()
+        return (w * Ec * Tc).sum() / np.sqrt((w * Ec * Ec).sum() * (w * Tc * Tc).sum())
+
+    u1, a1, b1 = _fields(model, m1, n1, None, 0.3, r, th, phi1)
+    assert abs(fit.single - corr(u1 ** 2 / np.maximum(a1 ** 2 + b1 ** 2, 1e-18))) < 1e-9
+    found, cands = {}, []
+    for m2 in (1, 2, 3):
+        for n2 in (1, 2, 3):
+            if (m2, n2) == (m1, n1) or not _has_mode(model, m2, n2, None, 0.3):
+                continue
+            for phi2 in [k * 60.0 / m2 for k in range(6)]:
+                cands.append((m2, n2, phi2))
+    cands.append((m1, n1, phi1 + 90.0 / m1))      # the degenerate partner
+    for m2, n2, phi2 in cands:
+        u2, a2, b2 = _fields(model, m2, n2, None, 0.3, r, th, phi2)
+        for ph in (0.0, 90.0):
+            c, s = np.cos(np.radians(ph)), np.sin(np.radians(ph))
+            for wt in (0.3, 0.6):
+                amp2 = (u1 + wt * c * u2) ** 2 + (wt * s * u2) ** 2
+                g2 = (a1 + wt * c * a2) ** 2 + (b1 + wt * c * b2) ** 2 + (wt * s) ** 2 * (a2 ** 2 + b2 ** 2)
+                found[(m2, n2, phi2 % 360.0, ph, wt)] = corr(amp2 / np.maximum(g2, 1e-18))
+    best = max(found.values())
+    assert abs(fit.pair - best) < 1e-9
+    assert abs(found[(*fit.second, fit.phi_deg, fit.phase_deg, fit.weight)] - best) < 1e-9
