@@ -70,6 +70,12 @@ M_OVERRULED_MARGIN, M_OVERRULED_FACTOR = 0.3, 0.4
 #: A reported m >= 1 that is not the number of diameters geometry traced (when it traced
 #: any: "none seen" is weak evidence, see M0_MAX_GAIN): confidence x M_UNCOUNTED_FACTOR.
 M_UNCOUNTED_FACTOR = 0.3
+#: A reported m >= 1 where geometry traced no diameter at all (m = 0): confidence x this
+#: (milder: thin diameters vanish in sparse sand).
+M_UNSEEN_FACTOR = 0.5
+#: A reported m = 1 whose lone diameter geometry doubts (details['lone_diameter']['doubt']):
+#: confidence x (1 - LONE_DOUBT_WEIGHT * doubt).
+LONE_DOUBT_WEIGHT = 0.7
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
 #: not_a_single_mode (verify.two_mode_fit; threshold chosen on 240 renders, checked on 200
@@ -128,6 +134,7 @@ class Measurement:
     particles: str | None = "nodes"
     rim_band_over_a: np.ndarray | None = None
     centre_bolt: bool | None = None
+    lone_doubt: float | None = None
 
     def __post_init__(self):
         r = np.atleast_1d(np.asarray(self.radii_over_a, dtype=float)).ravel()
@@ -163,6 +170,9 @@ class Measurement:
                 raise ValueError(f"m_scores: entry {k}: {v} is not a non-negative evidence for m >= 0")
             scores[k] = v
         self.m_scores = scores
+        if self.lone_doubt is not None:
+            d = float(self.lone_doubt)
+            self.lone_doubt = min(1.0, max(0.0, d)) if math.isfinite(d) else None
         if self.m is not None and (int(self.m) != self.m or self.m < 0):
             raise ValueError(f"m: {self.m!r} is not a non-negative integer")
 
@@ -234,6 +244,7 @@ class Measurement:
                    clamp_ring=getattr(geom, "clamp_ring", None),
                    angular_purity=getattr(geom, "angular_purity", None),
                    particles=getattr(geom, "particles", "nodes"),
+                   lone_doubt=_lone_doubt(getattr(geom, "details", None)),
                    rim_band_over_a=[float(v) for v in ((getattr(geom, "details", None) or {})
                                                        .get("rim_band_circles_over_a") or [])
                                     if v is not None and 0 < float(v) < 1.2])
@@ -518,6 +529,16 @@ def _apply_verifier(verifier, tab: _Table, log_post: np.ndarray, n_verify: int, 
     return log_post + weight * per_group[tab.group], info
 
 
+def _lone_doubt(details):
+    """geometry's details['lone_diameter']['doubt'] as a float, or None."""
+    lone = (details or {}).get("lone_diameter") if isinstance(details, dict) else None
+    try:
+        d = float((lone or {}).get("doubt"))
+    except (TypeError, ValueError):
+        return None
+    return d if math.isfinite(d) else None
+
+
 def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int = 6,
              nu: float = 0.3, hub_ratios=DEFAULT_HUB_RATIOS, model_prior=None,
              radius_floor_over_a: float = 0.007, m_sharpness: float = 15.0, m_floor: float = 0.002,
@@ -667,6 +688,10 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
             fit *= M_OVERRULED_FACTOR
     if best_m >= 1 and counted_m is not None and counted_m >= 1 and counted_m != best_m:
         fit *= M_UNCOUNTED_FACTOR
+    if best_m >= 1 and counted_m == 0:
+        fit *= M_UNSEEN_FACTOR
+    if best_m == 1 and meas.lone_doubt:
+        fit *= 1.0 - LONE_DOUBT_WEIGHT * meas.lone_doubt
     two = None
     if two_mode is not None:
         two = two_mode((best_model, best_m, best_n, tab.hub[best_i]), pattern_phi)

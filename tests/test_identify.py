@@ -398,3 +398,34 @@ def test_faint_ghost_rings_do_not_hide_the_mode(model, m, n):
     assert faint.status == "ok" and (faint.m, faint.n) == (m, n)
     strong = identify(with_ghosts(1.0))
     assert strong.status == "not_a_single_mode" or (strong.m, strong.n) != (m, n)
+
+
+def test_doubted_lone_diameter_and_unseen_diameters_lower_the_confidence_not_the_label():
+    rng = np.random.default_rng(7)
+    _, meas = _measure("clamped-membrane", 1, 2, rng)
+    plain = identify(meas)
+    assert plain and (plain.m, plain.n) == (1, 2)
+    # geometry doubts its lone diameter (details['lone_diameter']['doubt'])
+    meas.lone_doubt = 0.9
+    doubted = identify(meas)
+    assert (doubted.m, doubted.n) == (1, 2)
+    assert doubted.confidence < 0.5 * plain.confidence
+    # from_geometry reads it from details
+    class C:
+        def __init__(self, r):
+            self.radius_over_a, self.radius_std_over_a, self.coverage = r, 0.002, 0.9
+            self.ellipticity, self.strength = 0.01, 1.0
+
+    class G:
+        circles = [C(0.5)]
+        m, m_scores = 1, {1: 0.8, 0: 0.1, 2: 0.3}
+        rim_is_nodal, centre_blob, particles = True, False, "nodes"
+        details = {"lone_diameter": {"doubt": 0.6, "rival_m": 0}}
+
+    assert Measurement.from_geometry(G()).lone_doubt == pytest.approx(0.6)
+    # geometry traced no diameter (m = 0) but the answer has one: less confident
+    _, meas = _measure("clamped-membrane", 1, 2, np.random.default_rng(7))
+    meas.m = 0
+    unseen = identify(meas)
+    if unseen and unseen.m >= 1:
+        assert unseen.confidence < 0.6 * plain.confidence
