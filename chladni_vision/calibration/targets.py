@@ -135,6 +135,13 @@ def _new_sheet(sheet_mm, raster_dpi: int | None = None):
     return fig, ax
 
 
+def _footer(ax, x_mm: float, y_mm: float, caption: str, note: str) -> None:
+    """The sheet's footer: what the target is, how to print it, and the 100 mm check ruler."""
+    ax.text(x_mm, y_mm, caption, fontsize=6.5, va="top")
+    ax.text(x_mm, y_mm + 4, note, fontsize=6, va="top")
+    ruler_mm(ax, x_mm, y_mm + 9.5)
+
+
 def _save(fig, out: Path, dpi: int | None) -> None:
     suffix = out.suffix.lower()
     if suffix not in (".pdf", ".png", ".svg"):
@@ -165,14 +172,12 @@ def write_board_sheet(board: Board, out, sheet: str = "A4", sheet_mm=None, dpi: 
     img = _board_image(board, px_per_mm=max(12.0, (dpi or 0) / 25.4))
     ax.imshow(img, cmap="gray", vmin=0, vmax=255, extent=(x0, x0 + bw, y0 + bh, y0),
               interpolation="none" if out.suffix.lower() != ".png" else "nearest", resample=False)
-    fy = lay.footer_top_mm
-    ax.text(x0, fy, f"ChArUco board: {board.squares_x} x {board.squares_y} squares of {board.square_mm:g} mm, "
-            f"markers {board.marker_mm:g} mm, {board.dictionary}, legacy pattern "
-            f"{'yes' if board.legacy_pattern else 'no'}", fontsize=6.5, va="top")
-    ax.text(x0, fy + 4, f"Print at 100 % (no 'fit to page'); glue flat on a rigid board. Board file: "
-            f"{(Path(json_path) if json_path else out.with_suffix('.json')).name}", fontsize=6, va="top")
-    ruler_mm(ax, x0, fy + 9.5)
     json_path = Path(json_path) if json_path else out.with_suffix(".json")
+    _footer(ax, x0, lay.footer_top_mm,
+            f"ChArUco board: {board.squares_x} x {board.squares_y} squares of {board.square_mm:g} mm, "
+            f"markers {board.marker_mm:g} mm, {board.dictionary}, legacy pattern "
+            f"{'yes' if board.legacy_pattern else 'no'}",
+            f"Print at 100 % (no 'fit to page'); glue flat on a rigid board. Board file: {json_path.name}")
     _save(fig, out, dpi)
     save_board(board, json_path)
     return {"out": str(out), "board_file": str(json_path), "sheet_mm": list(lay.sheet_mm),
@@ -277,14 +282,13 @@ def write_rig_sheet(rig: Rig, out, sheet: str | None = None, sheet_mm=None, dpi:
                             ls=(0, (4, 3))))
     ax.plot([ox + pc[0] - 5, ox + pc[0] + 5], [oy + pc[1]] * 2, color="0.6", lw=0.3)
     ax.plot([ox + pc[0]] * 2, [oy + pc[1] - 5, oy + pc[1] + 5], color="0.6", lw=0.3)
-    fx, fy = lay.target_origin_mm[0], lay.footer_top_mm
-    ax.text(fx, fy, f"Rig frame: {len(m.tags)} tags {m.dictionary}, {m.size_mm:g} mm (black square), around a "
-            f"plate of radius {rig.plate.half_extent_mm:g} mm (dashed); tag centres at "
-            f"{max(abs(v) for p in m.tags.values() for v in p):g} mm from the centre", fontsize=6.5, va="top")
-    ax.text(fx, fy + 4, f"Print at 100 %; the tags must lie flat in the plate plane (or set height_mm). "
-            f"Rig file: {(Path(json_path) if json_path else out.with_suffix('.json')).name}", fontsize=6, va="top")
-    ruler_mm(ax, fx, fy + 9.5)
     json_path = Path(json_path) if json_path else out.with_suffix(".json")
+    _footer(ax, lay.target_origin_mm[0], lay.footer_top_mm,
+            f"Rig frame: {len(m.tags)} tags {m.dictionary}, {m.size_mm:g} mm (black square), around a "
+            f"plate of radius {rig.plate.half_extent_mm:g} mm (dashed); tag centres at "
+            f"{max(abs(v) for p in m.tags.values() for v in p):g} mm from the centre",
+            f"Print at 100 %; the tags must lie flat in the plate plane (or set height_mm). "
+            f"Rig file: {json_path.name}")
     _save(fig, out, dpi)
     save_rig(rig, json_path)
     return {"out": str(out), "rig_file": str(json_path), "sheet_mm": list(lay.sheet_mm),
