@@ -650,6 +650,12 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if pattern is not None:
         pattern_score = float(pattern["group_score"][tab.group[best_i]])
         pattern_phi = pattern["phi_deg"].get(f"{best_model} ({best_m},{best_n})")
+        if int(tab.group[best_i]) not in pattern["checked"]:
+            # The label won on mass gathered over several groups (free and centre-held plates
+            # share labels) without being checked itself: check it now, or the confidence and
+            # the two-mode test would use a stand-in score and no orientation.
+            (sc_best, pattern_phi), = verifier([(best_model, best_m, best_n, tab.hub[best_i])])
+            pattern_score = float(sc_best)
     k_real = int(tab.k[best_i])
     matched, missed, extra_idx = _trace(ptr, best_i, J, kmax, k_real)
     pr = pred[best_i, :k_real]

@@ -40,6 +40,9 @@ import numpy as np
 WORK_RADIUS_PX = 320.0
 
 PARTICLES = ("nodes", "antinodes")
+#: A straight band whose line passes this close to the centre (plate radii) may be a nodal
+#: diameter: the specular-streak test treats it with suspicion (_find_streaks).
+CENTRE_BAND_OVER_A = 0.03
 
 
 @dataclass
@@ -457,8 +460,16 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         if ref_pix.sum() > 50 else 0.0
     for b in bands:
         # Smooth: far less texture for its contrast than the sand has (or, when the sand shows
-        # no texture to compare with, hardly any texture at all).
-        b["smooth"] = bool(b["ratio"] < (0.4 * rest if rest > 0.05 else 0.02))
+        # no texture to compare with, hardly any texture at all). A band through the centre is
+        # what a nodal diameter looks like, and a dense sand line has less texture per contrast
+        # than the scattered grains of the reference (0.23-1.0 of it on 190 renders, where
+        # off-centre glare reaches 0.45): it must be far smoother to go, and cannot go on
+        # smoothness alone when no sand texture exists to compare with (soft, defocused sand).
+        through_centre = abs(b["offset_over_a"]) < CENTRE_BAND_OVER_A
+        if through_centre:
+            b["smooth"] = bool(rest > 0.05 and b["ratio"] < 0.12 * rest)
+        else:
+            b["smooth"] = bool(b["ratio"] < (0.4 * rest if rest > 0.05 else 0.02))
         b["reference_ratio"] = rest
         b["removed"] = bool(b["smooth"] and b["cover"] > 0.6)
     return bands, float(fill.max())

@@ -264,3 +264,35 @@ def test_exif_focal_length_reaches_the_rim_fit(tmp_path):
     assert st.rect.details["focal_source"] == "given"
     assert abs(st.rect.details["focal_px"] / f_expect - 1) <= 0.05 + 1e-9
     assert st.result.status == "ok" and (st.result.m, st.result.n) == (2, 1)
+
+
+@functools.lru_cache(maxsize=None)
+def _render_spokes(m, seed, motion_px):
+    """A centre-held plate with m thin diameters of beige sand on black steel, motion-blurred
+    (the grains smear into smooth lines) and crossed by a specular streak."""
+    from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
+        default_rig, render
+
+    sc = Scene(model="centre-held-plate", m=m, n=0, phi_deg=11.0, rig=default_rig(150.0),
+               camera=default_camera(SIZE), pose=Pose(tilt_deg=6.0, tilt_azimuth_deg=40.0),
+               sand=Sand(n_grains=15000, line_width_over_a=0.016, colour="beige"),
+               look=Look(plate="black-steel", table="green-mat", clutter=0),
+               degrade=Degradations(motion_px=motion_px, motion_angle_deg=126.0, glare=0.2,
+                                    streaks=1, noise=1.3, jpeg_quality=60))
+    return render(sc, seed=seed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("m", [2, 3])
+@pytest.mark.parametrize("seed", [3, 4])
+def test_smooth_sand_diameters_are_not_glare(m, seed):
+    """Sand diameters smeared by motion blur are smooth, straight and bright like a specular
+    streak; they pass through the centre, and must survive the streak removal. Pure-diameter
+    modes (m, 0) also exercise identify's pattern check on a label won across twin models."""
+    rend = _render_spokes(m, seed, 6.0)
+    res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert res.status == "ok", res.error
+    assert res.nodal_diameters == m
+    assert (res.m, res.n) == (m, 0)
+    d = np.asarray(res.diameter_angles_deg)[:, None] - np.asarray(rend.truth["diameter_angles_deg"])[None, :]
+    assert np.abs((d + 90.0) % 180.0 - 90.0).min(axis=0).max() < 1.0
