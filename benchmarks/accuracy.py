@@ -219,6 +219,7 @@ def conditions(truth: dict, group: str, camera_given: bool) -> dict:
             "defocus_px": float(sc["degrade"]["defocus_px"]), "motion_px": float(sc["degrade"]["motion_px"]),
             "jpeg_quality": int(sc["degrade"]["jpeg_quality"]), "hub_ratio": sc.get("hub_ratio"),
             "image_size": list(sc["camera"]["image_size"]),
+            "sand_colour": sc["sand"].get("colour"), "plate_look": (sc.get("look") or {}).get("plate"),
             "in_target_range": truth["m"] <= 6 and truth["n"] <= 4}
 
 
@@ -242,7 +243,7 @@ def score_case(c: dict) -> dict:
     rec.update({"stem": c["stem"], "photo": c["photo"], "status": r.get("status"), "got_m": r.get("m"),
                 "got_n": r.get("n"), "got_model": r.get("model"), "confidence": float(r.get("confidence") or 0.0),
                 "got_diameters": r.get("nodal_diameters"), "got_circles": r.get("nodal_circles"),
-                "true_circles": t["nodal_circles"], "seconds": round(r["seconds"], 3),
+                "got_particles": r.get("particles"), "true_circles": t["nodal_circles"], "seconds": round(r["seconds"], 3),
                 "rect_method": (r.get("rectification") or {}).get("method"), "error": r.get("error")})
     # The answer's (m, n) in the truth model's convention: its m, and the interior circles its
     # own model's (m, n) implies (a clamped membrane's (2,3) is a plate's (2,2): same pattern).
@@ -252,6 +253,8 @@ def score_case(c: dict) -> dict:
     rec["counts"] = (ok and r.get("nodal_diameters") == t["nodal_diameters"]
                      and r.get("nodal_circles") == t["nodal_circles"])
     rec["model_ok"] = ok and r.get("model") == t["model"]
+    # polarity (heavy sand on nodes / powder on antinodes), judged whenever segmentation gave one
+    rec["polarity_ok"] = None if r.get("particles") is None else r.get("particles") == rec["particles"]
     rec["free_edge"] = ok and r.get("model") in FREE_EDGE
     rec["wrong"] = ok and not rec["exact"]
     got_r = sorted(r.get("circle_radii_over_a") or [])
@@ -293,6 +296,8 @@ def summarise(records, thr) -> dict:
             "label": sum(r["label"] for r in records) / n,
             "model": sum(r["model_ok"] for r in records) / n, "free_edge": sum(r["free_edge"] for r in records) / n,
             "answered": sum(r["status"] == "ok" for r in records) / n, "wrong": len(wrong),
+            "polarity": (sum(bool(r.get("polarity_ok")) for r in records if r.get("polarity_ok") is not None)
+                         / max(1, sum(r.get("polarity_ok") is not None for r in records))),
             "confident_wrong": len(cw), "confident_wrong_share": (len(cw) / len(wrong)) if wrong else 0.0,
             "confident_wrong_rate": len(cw) / n,
             "radius_med": C.median(rad), "radius_p95": C.percentile(rad, 95), "n_radii": len(rad),
@@ -344,7 +349,7 @@ def _pair(a, b, nd):
 
 def group_table(rows) -> str:
     head = ["group", "N", "exact (m,n) % [95% CI]", "label %", "counts %", "model %", "answered %",
-            "radii err / a med / p95",
+            "polarity %", "radii err / a med / p95",
             "angle err deg med / p95", "centre err px med / p95", "radius err % med / p95", "confident wrong",
             "s / photo"]
     body = []
@@ -355,7 +360,8 @@ def group_table(rows) -> str:
         body.append([name, s["n"], f"{100 * s['exact']:.1f} [{100 * ci[0]:.0f}-{100 * ci[1]:.0f}]",
                      C.fmt(s["label"], 1, pct=True), C.fmt(s["counts"], 1, pct=True),
                      C.fmt(s["model"], 1, pct=True),
-                     C.fmt(s["answered"], 1, pct=True), _pair(s["radius_med"], s["radius_p95"], 4),
+                     C.fmt(s["answered"], 1, pct=True), C.fmt(s.get("polarity"), 1, pct=True),
+                     _pair(s["radius_med"], s["radius_p95"], 4),
                      _pair(s["angle_med"], s["angle_p95"], 2), _pair(s["centre_med"], s["centre_p95"], 1),
                      _pair(s["plate_radius_med"], s["plate_radius_p95"], 2),
                      f"{s['confident_wrong']} of {s['wrong']}", C.fmt(s["seconds_med"], 2)])
