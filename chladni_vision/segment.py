@@ -43,6 +43,9 @@ PARTICLES = ("nodes", "antinodes")
 #: A straight band whose line passes this close to the centre (plate radii) may be a nodal
 #: diameter: the specular-streak test treats it with suspicion (_find_streaks).
 CENTRE_BAND_OVER_A = 0.03
+#: Rings narrower than this fraction of their spacing are heavy-sand nodal circles, never
+#: powder mounds (measured on renders: sand rings 0.07-0.22, powder mounds mostly >= 0.25).
+RING_DUTY_NODES = 0.23
 
 
 @dataclass
@@ -657,6 +660,41 @@ def _polarity_features(dens, plate, center, Rs) -> dict:
     return out
 
 
+def _ring_duty(dens, plate, center, R, step: float = 0.005):
+    """Width over spacing of the rings of the radial density profile: (duty, rings).
+
+    The profile is the mean density in rings 0.005 a wide (0.04..0.95 a, every second pixel);
+    its peaks (prominence >= 1/4 of its range, >= 0.04 a apart) are the rings. ``duty`` is the
+    median half-height width (above each peak's base) over the median spacing of neighbours,
+    NaN with fewer than two rings. A heavy-sand nodal circle is as narrow as the sand makes it
+    (0.1-0.2 of the spacing), a powder mound fills a large part of the gap between two nodal
+    circles (>= 0.25): the physical difference between the two kinds of ring.
+    """
+    from scipy.signal import find_peaks
+
+    d = dens[::2, ::2]
+    ok = plate[::2, ::2]
+    yy, xx = np.nonzero(ok)
+    r = np.hypot(xx * 2.0 - center[0], yy * 2.0 - center[1]) / R
+    nb = int(round(1.0 / step))
+    k = np.minimum((r / step).astype(np.int64), nb - 1)
+    cnt = np.bincount(k, minlength=nb)
+    tot = np.bincount(k, weights=d[ok], minlength=nb)
+    lo, hi = int(0.04 / step), int(0.95 / step)
+    cnt, tot = cnt[lo:hi], tot[lo:hi]
+    if (cnt > 0).sum() < 0.5 * len(cnt):
+        return float("nan"), 0
+    prof = np.interp(np.arange(len(cnt)), np.flatnonzero(cnt > 0), tot[cnt > 0] / cnt[cnt > 0])
+    span = float(prof.max() - prof.min())
+    if span <= 0:
+        return float("nan"), 0
+    pk, pr = find_peaks(prof, prominence=0.25 * span, distance=int(round(0.04 / step)), width=0,
+                        rel_height=0.5)
+    if len(pk) < 2:
+        return float("nan"), int(len(pk))
+    return float(np.median(pr["widths"]) / np.median(np.diff(pk))), int(len(pk))
+
+
 def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
     """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
     H, W = dens.shape
@@ -845,14 +883,25 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         #   sand leaves it bare (unless a bolt holds the plate there: the shape test below).
         #   Rays that are almost nowhere continuous (< 0.06) mean no diameter at all: mounds,
         #   whatever the centre shows (a centre bolt or clamp is bright on either kind).
+        # - rings (nodal circles, or the mound rings of powder) say it in their width: a
+        #   heavy-sand circle is narrow against the spacing of its neighbours, a powder mound
+        #   fills a large part of the gap between two nodal circles (m = 0 sand rings are
+        #   never continuous along a ray, so the ray test cannot tell them from mounds).
+        duty, n_rings = _ring_duty(dens, plate, (cxs, cys), Rs)
+        details.update(ring_duty=duty, n_rings=n_rings)
         if feats["angular_fraction"] > 0.05:
             rc = feats["ray_continuity"]
             physics_says = (rc < 0.08 and feats["centre_ratio"] < 1.5) or rc < 0.06
         else:
             physics_says = feats["centre_ratio"] > 1.0
+        narrow_rings = n_rings >= 2 and duty < RING_DUTY_NODES
         # ... and the shape agrees: mounds are compact or wide, nodal lines thin.
-        particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.055) \
-            else "nodes"
+        particles = "antinodes" if physics_says and not narrow_rings \
+            and (compact > 0.2 or width_over_a > 0.055) else "nodes"
+        # Distance from the nearest decision boundary of the ring test (> 0: clear); small
+        # values mean identify might try the other polarity too.
+        if n_rings >= 2:
+            details["polarity_margin"] = float(abs(duty - RING_DUTY_NODES))
     if particles == "antinodes":
         # Powder mounds are wide (up to ~0.3 a): the block background above rides up on them.
         # Here the background is the plate's lower (upper, for dark powder) envelope over

@@ -97,6 +97,20 @@ def test_polarity_nodes_and_antinodes(model, m, n):
     assert anti.particles == "antinodes"
 
 
+@pytest.mark.parametrize("model,m,n", [("centre-held-plate", 0, 2), ("centre-held-plate", 0, 3)])
+def test_wide_sand_rings_are_nodes_not_mounds(model, m, n):
+    # Heavy sand in wide rings (0.06 a) round a bright centre bolt: the centre and shape tests
+    # alone say "mounds"; the rings' width against their spacing (~0.2) says nodal circles.
+    img, c, R, _ = sand_top_view(model, m, n, 0.0, size=400, line_width_over_a=0.06, seed=9)
+    sm = segment(img, c, R)
+    assert sm.details["n_rings"] == n and sm.details["ring_duty"] < 0.22
+    assert sm.particles == "nodes"
+    # powder of an m = 0 mode fills much of the gap between two nodal circles
+    anti = segment(*sand_top_view("free-plate", 0, 3, 0.0, size=400, particles="antinodes",
+                                  n_grains=60000, seed=9)[:3])
+    assert anti.details["ring_duty"] > 0.28
+
+
 @pytest.mark.parametrize("model,m,n", [("free-plate", 2, 1), ("clamped-plate", 3, 2),
                                      ("clamped-membrane", 1, 2)])
 def test_powder_mounds_come_out_whole(model, m, n):
