@@ -104,6 +104,31 @@ def read_photo(path, color: bool = False, max_pixels: int = MAX_PIXELS) -> Photo
     return Photo(_to_supported_depth(img, path), str(path), 16 if img.dtype == np.uint16 else 8)
 
 
+def read_reduced_colour(path, factor: int) -> np.ndarray | None:
+    """A colour decode reduced ``factor`` (2, 4 or 8) times, or None when the file gives none
+    (RAW, or not decodable). JPEGs decode at that scale in the DCT, far cheaper than a full
+    colour decode; for a cheap look at colour before paying for one."""
+    import cv2
+
+    flags = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+             8: cv2.IMREAD_REDUCED_COLOR_8}.get(int(factor))
+    if flags is None:
+        raise ValueError(f"factor: expected 2, 4 or 8, got {factor!r}")
+    path = Path(path)
+    if path.suffix.lower() in RAW_EXTENSIONS:
+        return None
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        with _c_stderr():
+            img = cv2.imread(str(path), flags)
+    except cv2.error:
+        return None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    return None if img is None or img.ndim != 3 else img
+
+
 def as_photo(photo, color: bool = False) -> Photo:
     """Accept a path, a Photo or a decoded array (grey or BGR, uint8/uint16/float in [0, 1])."""
     if isinstance(photo, Photo):

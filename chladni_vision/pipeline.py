@@ -147,6 +147,42 @@ def _mapping_details(rect) -> dict:
                                                 "dist": list(map(float, cam.dist))}}
 
 
+#: Grey contrast (sand side over mirror side, segment's details["contrast"]) below which a
+#: photo's colour is looked at: iso-luminant coloured sand measures 1.3-3 in grey.
+COLOUR_CHECK_CONTRAST = 3.0
+
+
+def _colour_gain(photo, top) -> float | None:
+    """segment.colour_gain on a reduced colour copy of the photo (a path: a reduced decode; an
+    array: resized), over the plate disc to 0.85 a; None when no colour copy can be had."""
+    import cv2
+    import numpy as np
+
+    from .io import read_reduced_colour
+    from .segment import colour_gain
+
+    t = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+    c, r = np.asarray(top.center_px, float), 0.85 * float(top.radius_px)
+    pts = np.c_[c[0] + r * np.cos(t), c[1] + r * np.sin(t), np.ones_like(t)]
+    q = pts @ np.linalg.inv(top.H_top_from_img).T
+    q = q[:, :2] / q[:, 2:]
+    rad_img = float(np.sqrt(abs(cv2.contourArea(q.astype(np.float32))) / np.pi))
+    k = 8 if rad_img >= 400 else 4 if rad_img >= 200 else 2   # >= 50 px plate radius reduced
+    if isinstance(photo, np.ndarray):
+        img = photo if photo.ndim == 3 else None
+        if img is not None:
+            img = cv2.resize(img, (max(1, img.shape[1] // k), max(1, img.shape[0] // k)),
+                             interpolation=cv2.INTER_AREA)
+    else:
+        img = read_reduced_colour(photo, k)
+    if img is None:
+        return None
+    mask = np.zeros(img.shape[:2], np.uint8)
+    cv2.fillPoly(mask, [np.round((q + 0.5) / k - 0.5).astype(np.int32)], 1)
+    g = colour_gain(img, mask > 0, 0.03 * rad_img / k)
+    return None if not np.isfinite(g) else g
+
+
 def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: float = TOP_RADIUS_PX,
                identify_kw: dict | None = None) -> Stages:
     """Run every stage; never raises for a photo that was read (see the module docstring).
@@ -221,15 +257,27 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
 
     t0 = time.perf_counter()
     st.sand = segment(st.top.image, st.top.center_px, st.top.radius_px)
-    if not st.sand and getattr(st.sand, "wants_color", False) and not st.photo.is_color \
-            and isinstance(photo, (str, os.PathLike)):
-        # Coloured sand on a plate of the same brightness: only then pay for a colour decode.
-        from .io import read_photo
+    # Coloured sand of about the plate's brightness: grey shows no sand, or only weak contrast
+    # (texture and noise pass the threshold). Only then look at colour: a small reduced decode
+    # first (or the colour already in memory) says whether colour holds more contrast than grey,
+    # and only then the full colour decode and a second segmentation.
+    has_path = isinstance(photo, (str, os.PathLike))
+    no_sand = not st.sand and getattr(st.sand, "wants_color", False)
+    weak = bool(st.sand) and st.sand.details.get("contrast", float("inf")) < COLOUR_CHECK_CONTRAST
+    if (no_sand or weak) and (has_path or st.photo.is_color):
+        from .segment import COLOUR_GAIN_MIN
 
-        colour = read_photo(photo, color=True)
-        st.sand = segment(top_view(colour.image, rect, radius_px=top_radius_px).image,
-                          st.top.center_px, st.top.radius_px)
-        tm["colour"] = True
+        gain = _colour_gain(photo if has_path else st.photo.image, st.top)
+        tm["colour_gain"] = None if gain is None else round(gain, 3)
+        if no_sand or (gain is not None and gain >= COLOUR_GAIN_MIN):
+            from .io import read_photo
+
+            colour = st.photo if st.photo.is_color else read_photo(photo, color=True)
+            sand_c = segment(top_view(colour.image, rect, radius_px=top_radius_px).image,
+                             st.top.center_px, st.top.radius_px)
+            if sand_c or not st.sand:
+                st.sand = sand_c
+                tm["colour"] = True
     lap("segment", t0)
     res.particles = getattr(st.sand, "particles", None)
     res.details["segment"] = {"coverage": _round(getattr(st.sand, "coverage", None), 4)}

@@ -93,13 +93,15 @@ def _check_inputs(top_image, center_px, radius_px):
     return img, (cx, cy), R
 
 
-def to_grey(image: np.ndarray) -> np.ndarray:
+def to_grey(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """One float32 channel in which sand contrasts with the plate.
 
     Grey input is returned as float32. For colour, the channels are projected on the principal
     axis of their fine-scale deviations (difference from a blurred copy), measured on a
     subsample: that axis is the sand-vs-plate colour difference whatever its hue, while smooth
-    light changes (which act on all channels alike) do not steer it.
+    light changes (which act on all channels alike) do not steer it. ``mask`` (bool, the
+    image's shape): measure the axis there only (the plate: the table, the rim's edge and the
+    markers around it have colours of their own).
     """
     import cv2
 
@@ -113,6 +115,10 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     sub = img[::step, ::step]
     hp = sub - cv2.GaussianBlur(sub, (0, 0), 4.0)
     d = hp.reshape(-1, 3)
+    if mask is not None:
+        sel = np.asarray(mask, bool)[::step, ::step].reshape(-1)
+        if sel.sum() >= 100:
+            d = d[sel]
     cov = d.T @ d / max(len(d), 1)
     w, v = np.linalg.eigh(cov)
     axis = v[:, -1]
@@ -121,6 +127,34 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     # Never lose plain luminance contrast: blend in a little grey.
     axis = axis / np.linalg.norm(axis) + 0.05 * np.ones(3) / np.sqrt(3)
     return (img @ axis.astype(np.float32)).astype(np.float32)
+
+
+#: Colour is worth a decode when the fine-scale colour deviations on the plate have this much
+#: more variance along their principal axis than along the grey axis (1.0 for grey sand on a
+#: grey plate; measured on reduced decodes of renders whose grey contrast is weak: red, blue
+#: or green sand on grey steel, brass or clear film 1.9-4.1, where colour then gave the right
+#: mode in 5 of 9; every other pair 1.0-1.5).
+COLOUR_GAIN_MIN = 1.6
+
+
+def colour_gain(image: np.ndarray, mask: np.ndarray, sigma_px: float) -> float:
+    """How much more sand-vs-plate contrast colour holds than grey: the variance of the
+    fine-scale deviations (image minus its Gaussian blur of ``sigma_px``) over ``mask`` along
+    their principal colour axis, over their variance along the grey axis (1, 1, 1). Meant for a
+    small reduced colour decode (sand lines a few px wide); 1.0 for a grey image, NaN for too
+    few pixels."""
+    import cv2
+
+    img = np.asarray(image, np.float32)
+    if img.ndim != 3 or img.shape[2] < 3:
+        return 1.0
+    hp = img[..., :3] - cv2.GaussianBlur(img[..., :3], (0, 0), float(sigma_px))
+    d = hp[np.asarray(mask, bool)].astype(np.float64)
+    if len(d) < 100:
+        return float("nan")
+    cov = d.T @ d / len(d)
+    g = np.full(3, 1.0 / np.sqrt(3.0))
+    return float(np.linalg.eigvalsh(cov)[-1] / max(g @ cov @ g, 1e-12))
 
 
 def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
@@ -739,7 +773,9 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     if bolt_radius_over_a is not None and not (0.0 <= bolt_radius_over_a < 0.5):
         raise ValueError(f"bolt_radius_over_a: must be in [0, 0.5), got {bolt_radius_over_a!r}")
     H, W = img.shape[:2]
-    grey = to_grey(img)
+    # the colour axis from the plate only (0.9 a: not the rim's edge)
+    grey = to_grey(img, plate_mask(img.shape[:2], (cx, cy), R, rim_margin=0.1)
+                   if img.ndim == 3 else None)
 
     # --- working scale
     s = min(1.0, WORK_RADIUS_PX / R)

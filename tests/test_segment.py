@@ -186,3 +186,79 @@ def test_real_square_plate_photos(i, tmp_path_factory):
     out = Path("/tmp") / "chladni-segment-real"
     out.mkdir(exist_ok=True)
     cv2.imwrite(str(out / f"data_{i}_mask.png"), np.hstack([img, (sm.mask * 255).astype(np.uint8)]))
+
+
+# ------------------------------------------------------------------ coloured sand, colour decode
+
+ISO_LUMINANT = ((90.0, 120.0, 110.0), (40.0, 60.0, 210.0))   # red sand on a grey-green plate (BGR)
+
+
+def test_colour_gain_tells_coloured_sand_from_grey():
+    from chladni_vision.segment import COLOUR_GAIN_MIN, colour_gain
+
+    img, c, R, _ = sand_top_view("clamped-membrane", 2, 2, 5.0, size=400, colour=ISO_LUMINANT, seed=8)
+    disc = plate_mask(img.shape[:2], c, R, rim_margin=0.15)
+    small = img[::4, ::4]          # what a reduced decode gives (lines a few px wide)
+    assert colour_gain(small, disc[::4, ::4], 1.5) > COLOUR_GAIN_MIN + 1.0
+    grey, c, R, _ = sand_top_view("clamped-membrane", 2, 2, 5.0, size=400, seed=8)
+    bgr = np.repeat(grey[..., None], 3, axis=2)
+    assert abs(colour_gain(bgr[::4, ::4], disc[::4, ::4], 1.5) - 1.0) < 0.02
+    assert colour_gain(grey, disc, 1.5) == 1.0
+
+
+def test_colour_axis_is_measured_on_the_plate():
+    # A table with strong colour texture round the plate must not steer the projection.
+    img, c, R, truth = sand_top_view("clamped-membrane", 2, 2, 5.0, size=400, colour=ISO_LUMINANT, seed=8)
+    truth["phi"] = 5.0
+    rng = np.random.default_rng(1)
+    off = ~plate_mask(img.shape[:2], c, R, rim_margin=-0.02)
+    # colour noise across the sand-vs-plate colour difference (-50, -60, 100): a projection on
+    # the table's axis would show no sand at all
+    axis = np.array([2.0, -1.0, 0.4]) / np.linalg.norm([2.0, -1.0, 0.4])
+    table = np.clip(128 + rng.normal(0, 50, img.shape[:2])[..., None] * axis, 0, 255)
+    img = img.copy()
+    img[off] = table[off].astype(np.uint8)
+    sm = segment(img, c, R)
+    assert sm and sm.particles == "nodes"
+    precision, recall = _precision_recall(sm, truth, c, R, 0.03)
+    assert precision > 0.8 and recall > 0.6
+
+
+def test_reduced_colour_decode(tmp_path):
+    import cv2
+
+    from chladni_vision.io import read_reduced_colour
+
+    img, *_ = sand_top_view("clamped-membrane", 2, 2, 5.0, size=203, colour=ISO_LUMINANT, seed=8)
+    path = tmp_path / "photo.jpg"
+    cv2.imwrite(str(path), img)
+    small = read_reduced_colour(path, 4)
+    assert small.shape == (51, 51, 3)
+    assert np.abs(small.astype(float).mean(axis=(0, 1)) - img.mean(axis=(0, 1))).max() < 3.0
+    assert read_reduced_colour(tmp_path / "photo.dng", 4) is None
+    with pytest.raises(ValueError, match="factor"):
+        read_reduced_colour(path, 3)
+
+
+@pytest.mark.slow
+def test_weak_grey_contrast_turns_to_colour(tmp_path):
+    # Blue sand on grey steel: grey sees weak contrast (texture passes the threshold) and
+    # the wrong pattern; the reduced colour decode says colour holds far more, and colour
+    # gives the mode.
+    from chladni_vision.pipeline import run_stages
+    from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
+        default_rig, render
+
+    sc = Scene(model="clamped-membrane", m=1, n=2, phi_deg=17.0, rig=default_rig(150.0),
+               camera=default_camera((1200, 900), dist=(0.0, 0.0, 0.0, 0.0, 0.0)),
+               pose=Pose(tilt_deg=10.0, tilt_azimuth_deg=30.0, roll_deg=8.0),
+               sand=Sand(n_grains=30000, colour="blue"), look=Look(plate="grey-steel"),
+               degrade=Degradations(noise=1.0))
+    rend = render(sc, seed=2)
+    path = tmp_path / "blue_on_steel.jpg"
+    path.write_bytes(rend.jpeg)
+    st = run_stages(str(path), rig=rend.rig, camera=rend.camera)
+    tm = st.timings_ms
+    assert tm.get("colour_gain", 0) > 2.0 and tm.get("colour")
+    assert st.result.status == "ok" and (st.result.m, st.result.n) == (1, 2)
+    assert st.sand.details["contrast"] > 5.0
