@@ -923,21 +923,23 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         #   heavy-sand circle is narrow against the spacing of its neighbours, a powder mound
         #   fills a large part of the gap between two nodal circles (m = 0 sand rings are
         #   never continuous along a ray, so the ray test cannot tell them from mounds).
-        duty, n_rings = _ring_duty(dens, plate, (cxs, cys), Rs)
-        details.update(ring_duty=duty, n_rings=n_rings)
         if feats["angular_fraction"] > 0.05:
             rc = feats["ray_continuity"]
             physics_says = (rc < 0.08 and feats["centre_ratio"] < 1.5) or rc < 0.06
         else:
             physics_says = feats["centre_ratio"] > 1.0
-        narrow_rings = n_rings >= 2 and duty < RING_DUTY_NODES
         # ... and the shape agrees: mounds are compact or wide, nodal lines thin.
-        particles = "antinodes" if physics_says and not narrow_rings \
-            and (compact > 0.2 or width_over_a > 0.055) else "nodes"
-        # Distance from the nearest decision boundary of the ring test (> 0: clear); small
-        # values mean identify might try the other polarity too.
-        if n_rings >= 2:
-            details["polarity_margin"] = float(abs(duty - RING_DUTY_NODES))
+        particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.055) \
+            else "nodes"
+        if particles == "antinodes":    # (only then can the rings overrule: ~2 ms spared)
+            duty, n_rings = _ring_duty(dens, plate, (cxs, cys), Rs)
+            details.update(ring_duty=duty, n_rings=n_rings)
+            if n_rings >= 2:
+                # distance from the ring test's boundary: small means identify might try
+                # the other polarity too
+                details["polarity_margin"] = float(abs(duty - RING_DUTY_NODES))
+                if duty < RING_DUTY_NODES:
+                    particles = "nodes"
     if particles == "antinodes":
         # Powder mounds are wide (up to ~0.3 a): the block background above rides up on them.
         # Here the background is the plate's lower (upper, for dark powder) envelope over

@@ -106,9 +106,13 @@ def test_wide_sand_rings_are_nodes_not_mounds(model, m, n):
     assert sm.details["n_rings"] == n and sm.details["ring_duty"] < 0.22
     assert sm.particles == "nodes"
     # powder of an m = 0 mode fills much of the gap between two nodal circles
-    anti = segment(*sand_top_view("free-plate", 0, 3, 0.0, size=400, particles="antinodes",
-                                  n_grains=60000, seed=9)[:3])
-    assert anti.details["ring_duty"] > 0.28
+    from chladni_vision.segment import _ring_duty
+
+    img, c, R, _ = sand_top_view("free-plate", 0, 3, 0.0, size=400, particles="antinodes",
+                                 n_grains=60000, seed=9)
+    anti = segment(img, c, R, particles="antinodes")
+    duty, rings = _ring_duty(anti.density, anti.plate_mask, c, R)
+    assert rings == 2 and duty > 0.3
 
 
 @pytest.mark.parametrize("model,m,n", [("free-plate", 2, 1), ("clamped-plate", 3, 2),
