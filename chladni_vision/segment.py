@@ -43,6 +43,9 @@ PARTICLES = ("nodes", "antinodes")
 #: A straight band whose line passes this close to the centre (plate radii) may be a nodal
 #: diameter: the specular-streak test treats it with suspicion (_find_streaks).
 CENTRE_BAND_OVER_A = 0.03
+#: Rings narrower than this fraction of their spacing are heavy-sand nodal circles, never
+#: powder mounds (measured on renders: sand rings 0.07-0.22, powder mounds mostly >= 0.25).
+RING_DUTY_NODES = 0.23
 
 
 @dataclass
@@ -90,13 +93,15 @@ def _check_inputs(top_image, center_px, radius_px):
     return img, (cx, cy), R
 
 
-def to_grey(image: np.ndarray) -> np.ndarray:
+def to_grey(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """One float32 channel in which sand contrasts with the plate.
 
     Grey input is returned as float32. For colour, the channels are projected on the principal
     axis of their fine-scale deviations (difference from a blurred copy), measured on a
     subsample: that axis is the sand-vs-plate colour difference whatever its hue, while smooth
-    light changes (which act on all channels alike) do not steer it.
+    light changes (which act on all channels alike) do not steer it. ``mask`` (bool, the
+    image's shape): measure the axis there only (the plate: the table, the rim's edge and the
+    markers around it have colours of their own).
     """
     import cv2
 
@@ -110,6 +115,10 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     sub = img[::step, ::step]
     hp = sub - cv2.GaussianBlur(sub, (0, 0), 4.0)
     d = hp.reshape(-1, 3)
+    if mask is not None:
+        sel = np.asarray(mask, bool)[::step, ::step].reshape(-1)
+        if sel.sum() >= 100:
+            d = d[sel]
     cov = d.T @ d / max(len(d), 1)
     w, v = np.linalg.eigh(cov)
     axis = v[:, -1]
@@ -118,6 +127,34 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     # Never lose plain luminance contrast: blend in a little grey.
     axis = axis / np.linalg.norm(axis) + 0.05 * np.ones(3) / np.sqrt(3)
     return (img @ axis.astype(np.float32)).astype(np.float32)
+
+
+#: Colour is worth a decode when the fine-scale colour deviations on the plate have this much
+#: more variance along their principal axis than along the grey axis (1.0 for grey sand on a
+#: grey plate; measured on reduced decodes of renders whose grey contrast is weak: red, blue
+#: or green sand on grey steel, brass or clear film 1.9-4.1, where colour then gave the right
+#: mode in 5 of 9; every other pair 1.0-1.5).
+COLOUR_GAIN_MIN = 1.6
+
+
+def colour_gain(image: np.ndarray, mask: np.ndarray, sigma_px: float) -> float:
+    """How much more sand-vs-plate contrast colour holds than grey: the variance of the
+    fine-scale deviations (image minus its Gaussian blur of ``sigma_px``) over ``mask`` along
+    their principal colour axis, over their variance along the grey axis (1, 1, 1). Meant for a
+    small reduced colour decode (sand lines a few px wide); 1.0 for a grey image, NaN for too
+    few pixels."""
+    import cv2
+
+    img = np.asarray(image, np.float32)
+    if img.ndim != 3 or img.shape[2] < 3:
+        return 1.0
+    hp = img[..., :3] - cv2.GaussianBlur(img[..., :3], (0, 0), float(sigma_px))
+    d = hp[np.asarray(mask, bool)].astype(np.float64)
+    if len(d) < 100:
+        return float("nan")
+    cov = d.T @ d / len(d)
+    g = np.full(3, 1.0 / np.sqrt(3.0))
+    return float(np.linalg.eigvalsh(cov)[-1] / max(g @ cov @ g, 1e-12))
 
 
 def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
@@ -657,6 +694,41 @@ def _polarity_features(dens, plate, center, Rs) -> dict:
     return out
 
 
+def _ring_duty(dens, plate, center, R, step: float = 0.005):
+    """Width over spacing of the rings of the radial density profile: (duty, rings).
+
+    The profile is the mean density in rings 0.005 a wide (0.04..0.95 a, every second pixel);
+    its peaks (prominence >= 1/4 of its range, >= 0.04 a apart) are the rings. ``duty`` is the
+    median half-height width (above each peak's base) over the median spacing of neighbours,
+    NaN with fewer than two rings. A heavy-sand nodal circle is as narrow as the sand makes it
+    (0.1-0.2 of the spacing), a powder mound fills a large part of the gap between two nodal
+    circles (>= 0.25): the physical difference between the two kinds of ring.
+    """
+    from scipy.signal import find_peaks
+
+    d = dens[::2, ::2]
+    ok = plate[::2, ::2]
+    yy, xx = np.nonzero(ok)
+    r = np.hypot(xx * 2.0 - center[0], yy * 2.0 - center[1]) / R
+    nb = int(round(1.0 / step))
+    k = np.minimum((r / step).astype(np.int64), nb - 1)
+    cnt = np.bincount(k, minlength=nb)
+    tot = np.bincount(k, weights=d[ok], minlength=nb)
+    lo, hi = int(0.04 / step), int(0.95 / step)
+    cnt, tot = cnt[lo:hi], tot[lo:hi]
+    if (cnt > 0).sum() < 0.5 * len(cnt):
+        return float("nan"), 0
+    prof = np.interp(np.arange(len(cnt)), np.flatnonzero(cnt > 0), tot[cnt > 0] / cnt[cnt > 0])
+    span = float(prof.max() - prof.min())
+    if span <= 0:
+        return float("nan"), 0
+    pk, pr = find_peaks(prof, prominence=0.25 * span, distance=int(round(0.04 / step)), width=0,
+                        rel_height=0.5)
+    if len(pk) < 2:
+        return float("nan"), int(len(pk))
+    return float(np.median(pr["widths"]) / np.median(np.diff(pk))), int(len(pk))
+
+
 def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
     """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
     H, W = dens.shape
@@ -701,7 +773,9 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     if bolt_radius_over_a is not None and not (0.0 <= bolt_radius_over_a < 0.5):
         raise ValueError(f"bolt_radius_over_a: must be in [0, 0.5), got {bolt_radius_over_a!r}")
     H, W = img.shape[:2]
-    grey = to_grey(img)
+    # the colour axis from the plate only (0.9 a: not the rim's edge)
+    grey = to_grey(img, plate_mask(img.shape[:2], (cx, cy), R, rim_margin=0.1)
+                   if img.ndim == 3 else None)
 
     # --- working scale
     s = min(1.0, WORK_RADIUS_PX / R)
@@ -845,6 +919,10 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         #   sand leaves it bare (unless a bolt holds the plate there: the shape test below).
         #   Rays that are almost nowhere continuous (< 0.06) mean no diameter at all: mounds,
         #   whatever the centre shows (a centre bolt or clamp is bright on either kind).
+        # - rings (nodal circles, or the mound rings of powder) say it in their width: a
+        #   heavy-sand circle is narrow against the spacing of its neighbours, a powder mound
+        #   fills a large part of the gap between two nodal circles (m = 0 sand rings are
+        #   never continuous along a ray, so the ray test cannot tell them from mounds).
         if feats["angular_fraction"] > 0.05:
             rc = feats["ray_continuity"]
             physics_says = (rc < 0.08 and feats["centre_ratio"] < 1.5) or rc < 0.06
@@ -853,6 +931,15 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         # ... and the shape agrees: mounds are compact or wide, nodal lines thin.
         particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.055) \
             else "nodes"
+        if particles == "antinodes":    # (only then can the rings overrule: ~2 ms spared)
+            duty, n_rings = _ring_duty(dens, plate, (cxs, cys), Rs)
+            details.update(ring_duty=duty, n_rings=n_rings)
+            if n_rings >= 2:
+                # distance from the ring test's boundary: small means identify might try
+                # the other polarity too
+                details["polarity_margin"] = float(abs(duty - RING_DUTY_NODES))
+                if duty < RING_DUTY_NODES:
+                    particles = "nodes"
     if particles == "antinodes":
         # Powder mounds are wide (up to ~0.3 a): the block background above rides up on them.
         # Here the background is the plate's lower (upper, for dark powder) envelope over
