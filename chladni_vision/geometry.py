@@ -49,6 +49,15 @@ class NodalCircle:
     profile_radius_over_a: float = float("nan")
     #: the lowest coverage of the four quadrants (0..1; consistency around the circle)
     quadrant_coverage: float = 1.0
+    #: 90th percentile over angles of the ridge's height over its flanks, over the sand lines'
+    #: density (sand piles up to the line level somewhere along a sand circle; a plate's
+    #: machining ring or a glare ring is a faint ripple all round)
+    peak_over_line: float = float("nan")
+    #: fraction of the ridge's samples inside segmentation's sand mask
+    mask_fraction: float = float("nan")
+    #: P(sand circle) from peak_over_line, mask_fraction and quadrant_coverage (see
+    #: :func:`circle_sand_probability`)
+    sand_probability: float = float("nan")
 
 
 @dataclass
@@ -611,6 +620,63 @@ def refine_circle(polar: Polar, r_c: float, half_window_over_a: float, *, exclud
     return result
 
 
+def circle_sand_evidence(polar: Polar, lines: np.ndarray, r_c: float, half_width_over_a: float,
+                         line_level: float, *, exclude=None):
+    """Is the ridge at ``r_c`` made of sand? Returns (peak_over_line, mask_fraction).
+
+    Per angle (polar row) the ridge's height is the maximum over its core (+- the half width,
+    >= 1.5 bins) above the mean of its flanks (2.5 .. 4 half widths away); peak_over_line is
+    the 90th percentile of that over the measurable angles, divided by ``line_level`` (the sand
+    lines' density). mask_fraction is the mean of ``lines`` (the polar warp of the sand mask,
+    same grid) over the core. Grains pile up along a sand circle: somewhere it reaches the
+    lines' density and segmentation keeps it; a turned plate's concentric ripple or a glare
+    ring is faint all round and mostly below the mask's threshold.
+    """
+    r = polar.r_over_a
+    dr = float(r[1] - r[0])
+    hw = max(float(half_width_over_a), 1.5 * dr)
+    core = np.abs(r - r_c) <= hw
+    d = r - r_c
+    ok = polar.valid if exclude is None else (polar.valid & ~exclude)
+    okc = ok[:, core]
+    # the lower of the two flanks (the other may hold a neighbouring line or the rim)
+    fls = []
+    for side in (-1.0, 1.0):
+        f = (side * d >= 2.5 * hw) & (side * d <= 4.0 * hw)
+        if f.any():
+            fls.append(_masked_mean(polar.values[:, f], ok[:, f], axis=1))
+    if not core.any() or not fls:
+        return float("nan"), float("nan")
+    fl = np.fmin(fls[0], fls[-1])
+    rows = (okc.mean(axis=1) > 0.8) & np.isfinite(fl)
+    if rows.sum() < 20:
+        return float("nan"), float("nan")
+    top = np.where(okc, polar.values[:, core], -np.inf).max(axis=1)
+    h = (top - fl)[rows]
+    peak = float(np.percentile(h, 90)) / max(float(line_level), 1e-6)
+    mf = float((lines[:, core] * okc).sum() / max(okc.sum(), 1))
+    return peak, mf
+
+
+#: Logistic P(sand circle) = 1 / (1 + exp(-(b0 + b_peak ln(peak_over_line) + b_mask
+#: mask_fraction))) (heavy sand only). Chosen on the kept circles of 182 seeded renders (real:
+#: within 0.03 a of a true circle): at P < 0.5, 5 of 316 real circles and 50 of 89 spurious
+#: ones (turned plates' rings, glare rings, the edge of a centre heap) go; on 160 held-out
+#: renders 4 of 216 and 47 of 86. Roughly: dropped when the ridge never reaches 2/3 of the
+#: lines' density (mask_fraction 0) or 1/2 of it (mask_fraction 1).
+SAND_CIRCLE_LOGIT = (0.9, 2.25, 0.5)
+
+
+def circle_sand_probability(peak_over_line: float, mask_fraction: float) -> float:
+    """P(the ridge is a sand circle) from :func:`circle_sand_evidence` (NaN evidence: 1, no
+    grounds to drop it)."""
+    if not (np.isfinite(peak_over_line) and np.isfinite(mask_fraction)):
+        return 1.0
+    b0, bp, bm = SAND_CIRCLE_LOGIT
+    z = b0 + bp * np.log(max(peak_over_line, 1e-3)) + bm * mask_fraction
+    return float(1.0 / (1.0 + np.exp(-z)))
+
+
 # ------------------------------------------------------------------------------- measure
 
 def nodal_evidence(sand) -> np.ndarray:
@@ -704,7 +770,8 @@ def centre_bolt_radius(polar: Polar, r_in_over_a: float = 0.0, *, min_over_a: fl
 
 
 def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
-            min_circle_coverage: float = 0.3, min_quadrant_coverage: float = 0.0) -> NodalGeometry:
+            min_circle_coverage: float = 0.3, min_quadrant_coverage: float = 0.0,
+            min_sand_probability: float = 0.5) -> NodalGeometry:
     """Nodal circles, diameters, rim and centre from a SandMask (segment.segment).
 
     center_px / radius_px: plate centre and rim radius in the top view's px (those given to
@@ -791,13 +858,22 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
 
-    circles, rim_band = [], []
+    lines_pol = polar_warp(lines.astype(np.float32), center_px, R, valid=sand.plate_mask).values
+    circles, rim_band, faint = [], [], []
     for i, (rc, hgt, hw) in enumerate(cand):
         gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
         win = min(0.06, 0.5 * min(gaps)) if gaps else 0.06
         win = max(win, 1.5 * hw, 3 * dr)
         c = refine_circle(pol_sat, rc, win, exclude=excl, rng=rng)
         c.strength = max(c.strength, 0.0)
+        c.peak_over_line, c.mask_fraction = circle_sand_evidence(
+            pol, lines_pol, rc, hw, line_level, exclude=excl)
+        c.sand_probability = circle_sand_probability(c.peak_over_line, c.mask_fraction)
+        # (Powder on the antinodes: the circles are the valleys between mounds, no grains to
+        # look for.)
+        if sand.particles != "antinodes" and c.sand_probability < min_sand_probability:
+            faint.append(c.radius_over_a)
+            continue                    # a faint ripple all round: the plate's, not sand
         if c.coverage < min_circle_coverage or c.radius_over_a >= 0.965 or \
                 c.quadrant_coverage < min_quadrant_coverage:
             continue                    # a clump, or (beyond 0.965 a) sand against the rim
@@ -811,6 +887,7 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         circles.append(c)
     circles.sort(key=lambda c: c.radius_over_a)
     details["rim_band_circles_over_a"] = rim_band
+    details["faint_circles_over_a"] = faint
     # A lone diameter: doubt when combs of more lines explain the profile nearly as well, or
     # when it is a partial line weaker than the rings; its score drops toward the rival's
     # (m itself stays: the traced line is real), so the posterior is split.

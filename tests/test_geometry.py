@@ -208,6 +208,30 @@ def test_partly_covered_circle_reports_its_coverage():
     assert abs(g.circles[0].radius_over_a - truth["circles"][0]) < 0.004
 
 
+def _lathe_rings(img, c, R, amp, period_over_a):
+    """A turned plate: a smooth concentric ripple of the whole plate (no grains)."""
+    H, W = img.shape
+    yy, xx = np.mgrid[:H, :W]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    rip = amp * np.cos(2 * np.pi * r / period_over_a) * (r < 1)
+    return np.clip(img.astype(float) + rip, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("model,m,n,period", [("free-plate", 4, 1, 0.1), ("clamped-membrane", 2, 3, 0.06),
+                                              ("clamped-membrane", 0, 3, 0.1)])
+def test_machining_rings_are_not_sand_circles(model, m, n, period):
+    img, c, R, truth = sand_top_view(model, m, n, 20.0, size=400, seed=3, n_grains=12000)
+    sand = segment(_lathe_rings(img, c, R, 15.0, period), c, R)
+    # the ripple passes the ridge and coverage tests: many more circles than the mode has
+    loose = measure(sand, c, R, min_sand_probability=0.0)
+    assert len(loose.circles) >= len(truth["circles"]) + 4
+    g = measure(sand, c, R)
+    assert g.m == m and len(g.circles) == len(truth["circles"])
+    assert np.all(np.abs(np.array(g.circle_radii_over_a) - truth["circles"]) < 0.005)
+    assert all(x.sand_probability >= 0.5 and x.peak_over_line > 0.6 for x in g.circles)
+    assert len(g.details["faint_circles_over_a"]) >= 4
+
+
 def test_radial_profile_peaks_at_the_circles():
     img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=2)
     sm = segment(img, c, R)
