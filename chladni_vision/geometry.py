@@ -17,6 +17,7 @@ units of the rim radius a.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -769,9 +770,86 @@ def centre_bolt_radius(polar: Polar, r_in_over_a: float = 0.0, *, min_over_a: fl
     return float((j + 0.5) * dr)
 
 
+#: The centre search (:func:`pattern_centre_offset`) runs when the best comb scores below this
+#: (or a lone diameter won) and is taken when the re-centred m >= 2 comb beats the old best by
+#: CENTRE_SEARCH_GAIN.
+CENTRE_SEARCH_BELOW, CENTRE_SEARCH_GAIN = 0.45, 0.08
+
+
+def _comb_scores_batch(P, sigma_deg, ms):
+    """Joint comb scores (as :func:`diameter_scores`, one comb width) of G groups of K annuli:
+    P (G, K, N) angular profiles over 360 deg, sigma_deg (K,). Returns (G, len(ms))."""
+    Gn, K, N = P.shape
+    P0 = P - P.mean(axis=2, keepdims=True)
+    norm = np.linalg.norm(P0, axis=2)                                 # (G, K)
+    wn = norm / np.maximum(norm.sum(axis=1, keepdims=True), 1e-12)    # weights: the std
+    F = np.fft.rfft(P0, axis=2)
+    k = np.arange(F.shape[2])
+    out = np.zeros((Gn, len(ms)))
+    for i, m in enumerate(ms):
+        harm = (k % (2 * m) == 0) & (k > 0)
+        sg = np.deg2rad(np.minimum(sigma_deg, 0.45 * 90.0 / m))[:, None]
+        T = np.where(harm[None, :], np.exp(-0.5 * (k[None, :] * sg) ** 2), 0.0)   # (K, nk)
+        tn = np.sqrt(2.0 * N * (T ** 2).sum(axis=1))                               # (K,)
+        c = np.fft.irfft(F * T[None], n=N, axis=2)
+        r = N * c / (np.maximum(norm, 1e-12)[..., None] * tn[None, :, None])
+        out[:, i] = np.einsum("gk,gkn->gn", wn, r).max(axis=1)
+    return np.clip(out, 0.0, 1.0)
+
+
+def pattern_centre_offset(evidence, center_px, radius_px, width_over_a, *,
+                          span_over_a: float = 0.06, max_m: int = 9):
+    """Where the diameters cross: (dx, dy) over a from ``center_px``, the m >= 2 comb score
+    there and its m.
+
+    m nodal diameters are straight lines through the plate's centre, in any top view (a
+    homography keeps lines straight). When the rim-only rectification or the rim radius is a
+    little off, the top view's centre misses the crossing by a few percent of a and the lines
+    are no longer radial: at r = 0.2 a an offset of 0.05 a turns a line by 14 deg and the combs
+    miss. A coarse-to-fine grid search (steps 0.03 a then 0.01 a) of the m >= 2 comb score on a
+    100 px polar warp finds the crossing (a single line has no crossing: m = 1 is not scored).
+    ``evidence`` is 0 off the plate (the warp's samples are all taken as valid).
+    """
+    import cv2
+
+    R = float(radius_px)
+    k = 100.0 / R
+    small = cv2.resize(np.asarray(evidence, np.float32), None, fx=k, fy=k,
+                       interpolation=cv2.INTER_AREA)
+    c0 = np.array([(center_px[0] + 0.5) * k - 0.5, (center_px[1] + 0.5) * k - 0.5])
+    n_t = 360
+    edges = np.linspace(0.12, 0.95, 5)
+    j = np.linspace(0.12, 0.95, 48, endpoint=False) + 0.83 / 96     # 2 px rings of 100 px
+    bins = [(j >= a) & (j < b) for a, b in zip(edges[:-1], edges[1:])]
+    sig = np.maximum(np.rad2deg(width_over_a / (2.355 * 0.5 * (edges[:-1] + edges[1:]))), 1.0)
+    ms = list(range(2, max_m + 1))
+    # one polar grid, shifted per offset (cv2.remap: cheaper than a warpPolar each time)
+    th = np.arange(n_t) * (2 * np.pi / n_t)
+    mx = (100.0 * j[None, :] * np.cos(th)[:, None]).astype(np.float32)
+    my = (100.0 * j[None, :] * np.sin(th)[:, None]).astype(np.float32)
+
+    def best_of(offsets):
+        P = np.empty((len(offsets), len(bins), n_t))
+        for g, (dx, dy) in enumerate(offsets):
+            pol = cv2.remap(small, mx + np.float32(c0[0] + 100 * dx),
+                            my + np.float32(c0[1] + 100 * dy), cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            P[g] = [pol[:, b].mean(axis=1) for b in bins]
+        sc = _comb_scores_batch(P, sig, ms)
+        g, i = np.unravel_index(int(np.argmax(sc)), sc.shape)
+        return offsets[g], float(sc[g, i]), ms[i]
+
+    best = best_of([(0.0, 0.0)] + [(i * span_over_a / 2, j_ * span_over_a / 2)
+                                   for i in range(-2, 3) for j_ in range(-2, 3) if i or j_])
+    (bx, by) = best[0]
+    fine = best_of([(bx + i * span_over_a / 6, by + j_ * span_over_a / 6)
+                    for i in range(-1, 2) for j_ in range(-1, 2)])
+    return fine if fine[1] > best[1] else best
+
+
 def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
             min_circle_coverage: float = 0.3, min_quadrant_coverage: float = 0.0,
-            min_sand_probability: float = 0.5) -> NodalGeometry:
+            min_sand_probability: float = 0.5, centre_search: bool = True) -> NodalGeometry:
     """Nodal circles, diameters, rim and centre from a SandMask (segment.segment).
 
     center_px / radius_px: plate centre and rim radius in the top view's px (those given to
@@ -788,11 +866,13 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # the comb correlations.
     lines0 = sand.mask & sand.plate_mask if sand.particles != "antinodes" else \
         (sand.plate_mask & ~sand.mask)
-    pol_sat = pol
+    pol_sat, sat = pol, None
     if lines0.sum() > 50:
         sat = float(np.percentile(E[lines0], 90))
         if sat > 0:
             pol_sat = Polar(np.minimum(pol.values, sat), pol.valid, pol.r_over_a, pol.theta_deg)
+        else:
+            sat = None
     r = pol.r_over_a
     dr = float(r[1] - r[0])
     details: dict = {}
@@ -831,6 +911,19 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     m = pick_m(scores)
     details["m_posterior"] = m_post
     details.update(angular_scores_per_annulus=per, annuli_over_a=edges)
+    best_score = max(scores.values()) if scores else 0.0
+    if centre_search and (best_score < CENTRE_SEARCH_BELOW or m == 1):
+        (dx, dy), sc2, m2 = pattern_centre_offset(E if sat is None else np.minimum(E, sat),
+                                                  center_px, R, width)
+        if np.hypot(dx, dy) > 0.015 and sc2 >= max(best_score, M_MIN_SCORE) + CENTRE_SEARCH_GAIN:
+            g2 = measure(sand, (center_px[0] + dx * R, center_px[1] + dy * R), R, max_m=max_m,
+                         rng=copy.deepcopy(rng), min_circle_coverage=min_circle_coverage,
+                         min_quadrant_coverage=min_quadrant_coverage,
+                         min_sand_probability=min_sand_probability, centre_search=False)
+            s2 = max((v for k, v in g2.m_scores.items() if k >= 2), default=0.0)
+            if g2 and g2.m >= 2 and s2 >= max(best_score, M_MIN_SCORE) + CENTRE_SEARCH_GAIN:
+                g2.details["pattern_centre_offset_over_a"] = (float(dx), float(dy))
+                return g2
 
     # 3. diameters, refined line by line (lines merge near the centre: start where they part)
     diameters = []

@@ -232,6 +232,24 @@ def test_machining_rings_are_not_sand_circles(model, m, n, period):
     assert len(g.details["faint_circles_over_a"]) >= 4
 
 
+@pytest.mark.parametrize("model,m,n", [("free-plate", 5, 1), ("clamped-membrane", 6, 2),
+                                       ("clamped-membrane", 3, 2)])
+def test_diameters_found_about_a_misplaced_centre(model, m, n):
+    # A rim-only rectification a little off: the pattern's centre 0.067 a from the top view's.
+    off = np.array([0.06, -0.03])
+    img, c, R, truth = sand_top_view(model, m, n, 20.0, size=400, seed=4,
+                                     center_offset_px=tuple(off * 168.0))
+    c_nom = (199.5, 199.5)
+    sand = segment(img, c_nom, R)
+    assert measure(sand, c_nom, R, centre_search=False).m != m      # the lines are not radial
+    g = measure(sand, c_nom, R)
+    assert g.m == m
+    assert np.hypot(*(np.array(g.details["pattern_centre_offset_over_a"]) - off)) < 0.015
+    assert max(_angle_errors(g.diameter_angles_deg, truth["diameters"])) < 1.0
+    assert len(g.circles) == len(truth["circles"])
+    assert np.all(np.abs(np.array(g.circle_radii_over_a) - truth["circles"]) < 0.005)
+
+
 def test_radial_profile_peaks_at_the_circles():
     img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=2)
     sm = segment(img, c, R)
