@@ -770,6 +770,37 @@ def centre_bolt_radius(polar: Polar, r_in_over_a: float = 0.0, *, min_over_a: fl
     return float((j + 0.5) * dr)
 
 
+#: Interior circles the physics allows, per m: a mode with m diameters has R(r) ~ r^m near the
+#: centre, so its first nodal circle lies no nearer the centre than in the clamped plate's mode
+#: with the most circles counted (6 interior circles; the smallest over the six circular
+#: models, from physics.py: :func:`min_circle_radius_over_a` recomputes it, slowly, and a test
+#: checks the table). Nearer the centre a "circle" of an m >= 2 pattern is the edge of the heap
+#: where the lines merge, or plate texture. MIN_CIRCLE_MARGIN allows for tilt and the fit.
+MIN_CIRCLE_RADIUS_OVER_A = (0.1093, 0.1627, 0.205, 0.2405, 0.2712, 0.2983, 0.3224, 0.3443,
+                            0.3641, 0.3823, 0.399, 0.4145, 0.4289)
+MAX_INTERIOR_CIRCLES, MIN_CIRCLE_MARGIN = 6, 0.95
+
+
+def min_circle_radius_over_a(m: int, max_circles: int = MAX_INTERIOR_CIRCLES) -> float:
+    """The smallest interior nodal circle (over a) of any circular model's mode with m diameters
+    and at most ``max_circles`` interior circles, from physics.py (seconds: the plates' roots);
+    0 when none is known."""
+    from . import physics
+
+    best = 1.0
+    for model in physics.CIRCULAR_MODELS:
+        for n in range(0, max_circles + 2):
+            try:
+                if physics.counts_from_index(model, m, n) > max_circles:
+                    continue
+                radii = physics.get_mode(model, m, n).circle_radii_over_a
+            except (ValueError, KeyError):
+                continue
+            if len(radii):
+                best = min(best, float(min(radii)))
+    return best if best < 1.0 else 0.0
+
+
 #: The centre search (:func:`pattern_centre_offset`) runs when the best comb scores below this
 #: (or a lone diameter won) and is taken when the re-centred m >= 2 comb beats the old best by
 #: CENTRE_SEARCH_GAIN.
@@ -952,7 +983,7 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
 
     lines_pol = polar_warp(lines.astype(np.float32), center_px, R, valid=sand.plate_mask).values
-    circles, rim_band, faint = [], [], []
+    circles, rim_band, faint, centre_edge = [], [], [], []
     for i, (rc, hgt, hw) in enumerate(cand):
         gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
         win = min(0.06, 0.5 * min(gaps)) if gaps else 0.06
@@ -961,6 +992,10 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         c.strength = max(c.strength, 0.0)
         c.peak_over_line, c.mask_fraction = circle_sand_evidence(
             pol, lines_pol, rc, hw, line_level, exclude=excl)
+        if m >= 2 and c.radius_over_a < MIN_CIRCLE_MARGIN * MIN_CIRCLE_RADIUS_OVER_A[
+                min(m, len(MIN_CIRCLE_RADIUS_OVER_A) - 1)]:
+            centre_edge.append(c.radius_over_a)
+            continue                    # inside the heap where m lines merge
         c.sand_probability = circle_sand_probability(c.peak_over_line, c.mask_fraction)
         # (Powder on the antinodes: the circles are the valleys between mounds, no grains to
         # look for.)
@@ -981,6 +1016,7 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     circles.sort(key=lambda c: c.radius_over_a)
     details["rim_band_circles_over_a"] = rim_band
     details["faint_circles_over_a"] = faint
+    details["centre_circles_over_a"] = centre_edge
     # A lone diameter: doubt when combs of more lines explain the profile nearly as well, or
     # when it is a partial line weaker than the rings; its score drops toward the rival's
     # (m itself stays: the traced line is real), so the posterior is split.

@@ -250,6 +250,26 @@ def test_diameters_found_about_a_misplaced_centre(model, m, n):
     assert np.all(np.abs(np.array(g.circle_radii_over_a) - truth["circles"]) < 0.005)
 
 
+@pytest.mark.slow
+def test_the_innermost_circle_table_follows_the_physics():
+    from chladni_vision.geometry import MIN_CIRCLE_RADIUS_OVER_A, min_circle_radius_over_a
+    for m in (0, 2, 5, 12):
+        assert abs(MIN_CIRCLE_RADIUS_OVER_A[m] - min_circle_radius_over_a(m)) < 1e-4
+
+
+def test_no_circle_inside_the_heap_where_the_lines_merge():
+    # m = 5: sand heaped where the lines merge, its edge a ring at 0.22 a; the physics puts no
+    # nodal circle of an m = 5 mode (<= 6 circles) inside 0.298 a.
+    import cv2
+
+    img, c, R, truth = sand_top_view("clamped-membrane", 5, 2, 10.0, size=400, seed=2)
+    cv2.circle(img, (int(round(c[0])), int(round(c[1]))), int(round(0.22 * R)), 200, 3)
+    sand = segment(img, c, R)
+    g = measure(sand, c, R)
+    assert g.m == 5 and len(g.circles) == len(truth["circles"])
+    assert any(abs(x - 0.22) < 0.01 for x in g.details["centre_circles_over_a"])
+
+
 def test_radial_profile_peaks_at_the_circles():
     img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=2)
     sm = segment(img, c, R)
