@@ -17,6 +17,7 @@ units of the rim radius a.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +50,15 @@ class NodalCircle:
     profile_radius_over_a: float = float("nan")
     #: the lowest coverage of the four quadrants (0..1; consistency around the circle)
     quadrant_coverage: float = 1.0
+    #: 90th percentile over angles of the ridge's height over its flanks, over the sand lines'
+    #: density (sand piles up to the line level somewhere along a sand circle; a plate's
+    #: machining ring or a glare ring is a faint ripple all round)
+    peak_over_line: float = float("nan")
+    #: fraction of the ridge's samples inside segmentation's sand mask
+    mask_fraction: float = float("nan")
+    #: P(sand circle) from peak_over_line, mask_fraction and quadrant_coverage (see
+    #: :func:`circle_sand_probability`)
+    sand_probability: float = float("nan")
 
 
 @dataclass
@@ -611,6 +621,63 @@ def refine_circle(polar: Polar, r_c: float, half_window_over_a: float, *, exclud
     return result
 
 
+def circle_sand_evidence(polar: Polar, lines: np.ndarray, r_c: float, half_width_over_a: float,
+                         line_level: float, *, exclude=None):
+    """Is the ridge at ``r_c`` made of sand? Returns (peak_over_line, mask_fraction).
+
+    Per angle (polar row) the ridge's height is the maximum over its core (+- the half width,
+    >= 1.5 bins) above the mean of its flanks (2.5 .. 4 half widths away); peak_over_line is
+    the 90th percentile of that over the measurable angles, divided by ``line_level`` (the sand
+    lines' density). mask_fraction is the mean of ``lines`` (the polar warp of the sand mask,
+    same grid) over the core. Grains pile up along a sand circle: somewhere it reaches the
+    lines' density and segmentation keeps it; a turned plate's concentric ripple or a glare
+    ring is faint all round and mostly below the mask's threshold.
+    """
+    r = polar.r_over_a
+    dr = float(r[1] - r[0])
+    hw = max(float(half_width_over_a), 1.5 * dr)
+    core = np.abs(r - r_c) <= hw
+    d = r - r_c
+    ok = polar.valid if exclude is None else (polar.valid & ~exclude)
+    okc = ok[:, core]
+    # the lower of the two flanks (the other may hold a neighbouring line or the rim)
+    fls = []
+    for side in (-1.0, 1.0):
+        f = (side * d >= 2.5 * hw) & (side * d <= 4.0 * hw)
+        if f.any():
+            fls.append(_masked_mean(polar.values[:, f], ok[:, f], axis=1))
+    if not core.any() or not fls:
+        return float("nan"), float("nan")
+    fl = np.fmin(fls[0], fls[-1])
+    rows = (okc.mean(axis=1) > 0.8) & np.isfinite(fl)
+    if rows.sum() < 20:
+        return float("nan"), float("nan")
+    top = np.where(okc, polar.values[:, core], -np.inf).max(axis=1)
+    h = (top - fl)[rows]
+    peak = float(np.percentile(h, 90)) / max(float(line_level), 1e-6)
+    mf = float((lines[:, core] * okc).sum() / max(okc.sum(), 1))
+    return peak, mf
+
+
+#: Logistic P(sand circle) = 1 / (1 + exp(-(b0 + b_peak ln(peak_over_line) + b_mask
+#: mask_fraction))) (heavy sand only). Chosen on the kept circles of 182 seeded renders (real:
+#: within 0.03 a of a true circle): at P < 0.5, 5 of 316 real circles and 50 of 89 spurious
+#: ones (turned plates' rings, glare rings, the edge of a centre heap) go; on 160 held-out
+#: renders 4 of 216 and 47 of 86. Roughly: dropped when the ridge never reaches 2/3 of the
+#: lines' density (mask_fraction 0) or 1/2 of it (mask_fraction 1).
+SAND_CIRCLE_LOGIT = (0.9, 2.25, 0.5)
+
+
+def circle_sand_probability(peak_over_line: float, mask_fraction: float) -> float:
+    """P(the ridge is a sand circle) from :func:`circle_sand_evidence` (NaN evidence: 1, no
+    grounds to drop it)."""
+    if not (np.isfinite(peak_over_line) and np.isfinite(mask_fraction)):
+        return 1.0
+    b0, bp, bm = SAND_CIRCLE_LOGIT
+    z = b0 + bp * np.log(max(peak_over_line, 1e-3)) + bm * mask_fraction
+    return float(1.0 / (1.0 + np.exp(-z)))
+
+
 # ------------------------------------------------------------------------------- measure
 
 def nodal_evidence(sand) -> np.ndarray:
@@ -703,8 +770,117 @@ def centre_bolt_radius(polar: Polar, r_in_over_a: float = 0.0, *, min_over_a: fl
     return float((j + 0.5) * dr)
 
 
+#: Interior circles the physics allows, per m: a mode with m diameters has R(r) ~ r^m near the
+#: centre, so its first nodal circle lies no nearer the centre than in the clamped plate's mode
+#: with the most circles counted (6 interior circles; the smallest over the six circular
+#: models, from physics.py: :func:`min_circle_radius_over_a` recomputes it, slowly, and a test
+#: checks the table). Nearer the centre a "circle" of an m >= 2 pattern is the edge of the heap
+#: where the lines merge, or plate texture. MIN_CIRCLE_MARGIN allows for tilt and the fit.
+MIN_CIRCLE_RADIUS_OVER_A = (0.1093, 0.1627, 0.205, 0.2405, 0.2712, 0.2983, 0.3224, 0.3443,
+                            0.3641, 0.3823, 0.399, 0.4145, 0.4289)
+MAX_INTERIOR_CIRCLES, MIN_CIRCLE_MARGIN = 6, 0.95
+
+
+def min_circle_radius_over_a(m: int, max_circles: int = MAX_INTERIOR_CIRCLES) -> float:
+    """The smallest interior nodal circle (over a) of any circular model's mode with m diameters
+    and at most ``max_circles`` interior circles, from physics.py (seconds: the plates' roots);
+    0 when none is known."""
+    from . import physics
+
+    best = 1.0
+    for model in physics.CIRCULAR_MODELS:
+        for n in range(0, max_circles + 2):
+            try:
+                if physics.counts_from_index(model, m, n) > max_circles:
+                    continue
+                radii = physics.get_mode(model, m, n).circle_radii_over_a
+            except (ValueError, KeyError):
+                continue
+            if len(radii):
+                best = min(best, float(min(radii)))
+    return best if best < 1.0 else 0.0
+
+
+#: The centre search (:func:`pattern_centre_offset`) runs when the best comb scores below this
+#: (or a lone diameter won) and is taken when the re-centred m >= 2 comb beats the old best by
+#: CENTRE_SEARCH_GAIN.
+CENTRE_SEARCH_BELOW, CENTRE_SEARCH_GAIN = 0.45, 0.08
+
+
+def _comb_scores_batch(P, sigma_deg, ms):
+    """Joint comb scores (as :func:`diameter_scores`, one comb width) of G groups of K annuli:
+    P (G, K, N) angular profiles over 360 deg, sigma_deg (K,). Returns (G, len(ms))."""
+    Gn, K, N = P.shape
+    P0 = P - P.mean(axis=2, keepdims=True)
+    norm = np.linalg.norm(P0, axis=2)                                 # (G, K)
+    wn = norm / np.maximum(norm.sum(axis=1, keepdims=True), 1e-12)    # weights: the std
+    F = np.fft.rfft(P0, axis=2)
+    k = np.arange(F.shape[2])
+    out = np.zeros((Gn, len(ms)))
+    for i, m in enumerate(ms):
+        harm = (k % (2 * m) == 0) & (k > 0)
+        sg = np.deg2rad(np.minimum(sigma_deg, 0.45 * 90.0 / m))[:, None]
+        T = np.where(harm[None, :], np.exp(-0.5 * (k[None, :] * sg) ** 2), 0.0)   # (K, nk)
+        tn = np.sqrt(2.0 * N * (T ** 2).sum(axis=1))                               # (K,)
+        c = np.fft.irfft(F * T[None], n=N, axis=2)
+        r = N * c / (np.maximum(norm, 1e-12)[..., None] * tn[None, :, None])
+        out[:, i] = np.einsum("gk,gkn->gn", wn, r).max(axis=1)
+    return np.clip(out, 0.0, 1.0)
+
+
+def pattern_centre_offset(evidence, center_px, radius_px, width_over_a, *,
+                          span_over_a: float = 0.06, max_m: int = 9):
+    """Where the diameters cross: (dx, dy) over a from ``center_px``, the m >= 2 comb score
+    there and its m.
+
+    m nodal diameters are straight lines through the plate's centre, in any top view (a
+    homography keeps lines straight). When the rim-only rectification or the rim radius is a
+    little off, the top view's centre misses the crossing by a few percent of a and the lines
+    are no longer radial: at r = 0.2 a an offset of 0.05 a turns a line by 14 deg and the combs
+    miss. A coarse-to-fine grid search (steps 0.03 a then 0.01 a) of the m >= 2 comb score on a
+    100 px polar warp finds the crossing (a single line has no crossing: m = 1 is not scored).
+    ``evidence`` is 0 off the plate (the warp's samples are all taken as valid).
+    """
+    import cv2
+
+    R = float(radius_px)
+    k = 100.0 / R
+    small = cv2.resize(np.asarray(evidence, np.float32), None, fx=k, fy=k,
+                       interpolation=cv2.INTER_AREA)
+    c0 = np.array([(center_px[0] + 0.5) * k - 0.5, (center_px[1] + 0.5) * k - 0.5])
+    n_t = 360
+    edges = np.linspace(0.12, 0.95, 5)
+    j = np.linspace(0.12, 0.95, 48, endpoint=False) + 0.83 / 96     # 2 px rings of 100 px
+    bins = [(j >= a) & (j < b) for a, b in zip(edges[:-1], edges[1:])]
+    sig = np.maximum(np.rad2deg(width_over_a / (2.355 * 0.5 * (edges[:-1] + edges[1:]))), 1.0)
+    ms = list(range(2, max_m + 1))
+    # one polar grid, shifted per offset (cv2.remap: cheaper than a warpPolar each time)
+    th = np.arange(n_t) * (2 * np.pi / n_t)
+    mx = (100.0 * j[None, :] * np.cos(th)[:, None]).astype(np.float32)
+    my = (100.0 * j[None, :] * np.sin(th)[:, None]).astype(np.float32)
+
+    def best_of(offsets):
+        P = np.empty((len(offsets), len(bins), n_t))
+        for g, (dx, dy) in enumerate(offsets):
+            pol = cv2.remap(small, mx + np.float32(c0[0] + 100 * dx),
+                            my + np.float32(c0[1] + 100 * dy), cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            P[g] = [pol[:, b].mean(axis=1) for b in bins]
+        sc = _comb_scores_batch(P, sig, ms)
+        g, i = np.unravel_index(int(np.argmax(sc)), sc.shape)
+        return offsets[g], float(sc[g, i]), ms[i]
+
+    best = best_of([(0.0, 0.0)] + [(i * span_over_a / 2, j_ * span_over_a / 2)
+                                   for i in range(-2, 3) for j_ in range(-2, 3) if i or j_])
+    (bx, by) = best[0]
+    fine = best_of([(bx + i * span_over_a / 6, by + j_ * span_over_a / 6)
+                    for i in range(-1, 2) for j_ in range(-1, 2)])
+    return fine if fine[1] > best[1] else best
+
+
 def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
-            min_circle_coverage: float = 0.3, min_quadrant_coverage: float = 0.0) -> NodalGeometry:
+            min_circle_coverage: float = 0.3, min_quadrant_coverage: float = 0.0,
+            min_sand_probability: float = 0.5, centre_search: bool = True) -> NodalGeometry:
     """Nodal circles, diameters, rim and centre from a SandMask (segment.segment).
 
     center_px / radius_px: plate centre and rim radius in the top view's px (those given to
@@ -721,11 +897,13 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # the comb correlations.
     lines0 = sand.mask & sand.plate_mask if sand.particles != "antinodes" else \
         (sand.plate_mask & ~sand.mask)
-    pol_sat = pol
+    pol_sat, sat = pol, None
     if lines0.sum() > 50:
         sat = float(np.percentile(E[lines0], 90))
         if sat > 0:
             pol_sat = Polar(np.minimum(pol.values, sat), pol.valid, pol.r_over_a, pol.theta_deg)
+        else:
+            sat = None
     r = pol.r_over_a
     dr = float(r[1] - r[0])
     details: dict = {}
@@ -764,6 +942,19 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     m = pick_m(scores)
     details["m_posterior"] = m_post
     details.update(angular_scores_per_annulus=per, annuli_over_a=edges)
+    best_score = max(scores.values()) if scores else 0.0
+    if centre_search and (best_score < CENTRE_SEARCH_BELOW or m == 1):
+        (dx, dy), sc2, m2 = pattern_centre_offset(E if sat is None else np.minimum(E, sat),
+                                                  center_px, R, width)
+        if np.hypot(dx, dy) > 0.015 and sc2 >= max(best_score, M_MIN_SCORE) + CENTRE_SEARCH_GAIN:
+            g2 = measure(sand, (center_px[0] + dx * R, center_px[1] + dy * R), R, max_m=max_m,
+                         rng=copy.deepcopy(rng), min_circle_coverage=min_circle_coverage,
+                         min_quadrant_coverage=min_quadrant_coverage,
+                         min_sand_probability=min_sand_probability, centre_search=False)
+            s2 = max((v for k, v in g2.m_scores.items() if k >= 2), default=0.0)
+            if g2 and g2.m >= 2 and s2 >= max(best_score, M_MIN_SCORE) + CENTRE_SEARCH_GAIN:
+                g2.details["pattern_centre_offset_over_a"] = (float(dx), float(dy))
+                return g2
 
     # 3. diameters, refined line by line (lines merge near the centre: start where they part)
     diameters = []
@@ -791,13 +982,26 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
 
-    circles, rim_band = [], []
+    lines_pol = polar_warp(lines.astype(np.float32), center_px, R, valid=sand.plate_mask).values
+    circles, rim_band, faint, centre_edge = [], [], [], []
     for i, (rc, hgt, hw) in enumerate(cand):
         gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
         win = min(0.06, 0.5 * min(gaps)) if gaps else 0.06
         win = max(win, 1.5 * hw, 3 * dr)
         c = refine_circle(pol_sat, rc, win, exclude=excl, rng=rng)
         c.strength = max(c.strength, 0.0)
+        c.peak_over_line, c.mask_fraction = circle_sand_evidence(
+            pol, lines_pol, rc, hw, line_level, exclude=excl)
+        if m >= 2 and c.radius_over_a < MIN_CIRCLE_MARGIN * MIN_CIRCLE_RADIUS_OVER_A[
+                min(m, len(MIN_CIRCLE_RADIUS_OVER_A) - 1)]:
+            centre_edge.append(c.radius_over_a)
+            continue                    # inside the heap where m lines merge
+        c.sand_probability = circle_sand_probability(c.peak_over_line, c.mask_fraction)
+        # (Powder on the antinodes: the circles are the valleys between mounds, no grains to
+        # look for.)
+        if sand.particles != "antinodes" and c.sand_probability < min_sand_probability:
+            faint.append(c.radius_over_a)
+            continue                    # a faint ripple all round: the plate's, not sand
         if c.coverage < min_circle_coverage or c.radius_over_a >= 0.965 or \
                 c.quadrant_coverage < min_quadrant_coverage:
             continue                    # a clump, or (beyond 0.965 a) sand against the rim
@@ -811,6 +1015,8 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         circles.append(c)
     circles.sort(key=lambda c: c.radius_over_a)
     details["rim_band_circles_over_a"] = rim_band
+    details["faint_circles_over_a"] = faint
+    details["centre_circles_over_a"] = centre_edge
     # A lone diameter: doubt when combs of more lines explain the profile nearly as well, or
     # when it is a partial line weaker than the rings; its score drops toward the rival's
     # (m itself stays: the traced line is real), so the posterior is split.

@@ -208,6 +208,68 @@ def test_partly_covered_circle_reports_its_coverage():
     assert abs(g.circles[0].radius_over_a - truth["circles"][0]) < 0.004
 
 
+def _lathe_rings(img, c, R, amp, period_over_a):
+    """A turned plate: a smooth concentric ripple of the whole plate (no grains)."""
+    H, W = img.shape
+    yy, xx = np.mgrid[:H, :W]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    rip = amp * np.cos(2 * np.pi * r / period_over_a) * (r < 1)
+    return np.clip(img.astype(float) + rip, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("model,m,n,period", [("free-plate", 4, 1, 0.1), ("clamped-membrane", 2, 3, 0.06),
+                                              ("clamped-membrane", 0, 3, 0.1)])
+def test_machining_rings_are_not_sand_circles(model, m, n, period):
+    img, c, R, truth = sand_top_view(model, m, n, 20.0, size=400, seed=3, n_grains=12000)
+    sand = segment(_lathe_rings(img, c, R, 15.0, period), c, R)
+    # the ripple passes the ridge and coverage tests: many more circles than the mode has
+    loose = measure(sand, c, R, min_sand_probability=0.0)
+    assert len(loose.circles) >= len(truth["circles"]) + 4
+    g = measure(sand, c, R)
+    assert g.m == m and len(g.circles) == len(truth["circles"])
+    assert np.all(np.abs(np.array(g.circle_radii_over_a) - truth["circles"]) < 0.005)
+    assert all(x.sand_probability >= 0.5 and x.peak_over_line > 0.6 for x in g.circles)
+    assert len(g.details["faint_circles_over_a"]) >= 4
+
+
+@pytest.mark.parametrize("model,m,n", [("free-plate", 5, 1), ("clamped-membrane", 6, 2),
+                                       ("clamped-membrane", 3, 2)])
+def test_diameters_found_about_a_misplaced_centre(model, m, n):
+    # A rim-only rectification a little off: the pattern's centre 0.067 a from the top view's.
+    off = np.array([0.06, -0.03])
+    img, c, R, truth = sand_top_view(model, m, n, 20.0, size=400, seed=4,
+                                     center_offset_px=tuple(off * 168.0))
+    c_nom = (199.5, 199.5)
+    sand = segment(img, c_nom, R)
+    assert measure(sand, c_nom, R, centre_search=False).m != m      # the lines are not radial
+    g = measure(sand, c_nom, R)
+    assert g.m == m
+    assert np.hypot(*(np.array(g.details["pattern_centre_offset_over_a"]) - off)) < 0.015
+    assert max(_angle_errors(g.diameter_angles_deg, truth["diameters"])) < 1.0
+    assert len(g.circles) == len(truth["circles"])
+    assert np.all(np.abs(np.array(g.circle_radii_over_a) - truth["circles"]) < 0.005)
+
+
+@pytest.mark.slow
+def test_the_innermost_circle_table_follows_the_physics():
+    from chladni_vision.geometry import MIN_CIRCLE_RADIUS_OVER_A, min_circle_radius_over_a
+    for m in (0, 2, 5, 12):
+        assert abs(MIN_CIRCLE_RADIUS_OVER_A[m] - min_circle_radius_over_a(m)) < 1e-4
+
+
+def test_no_circle_inside_the_heap_where_the_lines_merge():
+    # m = 5: sand heaped where the lines merge, its edge a ring at 0.22 a; the physics puts no
+    # nodal circle of an m = 5 mode (<= 6 circles) inside 0.298 a.
+    import cv2
+
+    img, c, R, truth = sand_top_view("clamped-membrane", 5, 2, 10.0, size=400, seed=2)
+    cv2.circle(img, (int(round(c[0])), int(round(c[1]))), int(round(0.22 * R)), 200, 3)
+    sand = segment(img, c, R)
+    g = measure(sand, c, R)
+    assert g.m == 5 and len(g.circles) == len(truth["circles"])
+    assert any(abs(x - 0.22) < 0.01 for x in g.details["centre_circles_over_a"])
+
+
 def test_radial_profile_peaks_at_the_circles():
     img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=2)
     sm = segment(img, c, R)
