@@ -56,13 +56,14 @@ def polar_evidence(evidence, plate_mask, center_px, radius_px, width_over_a: flo
 
 
 @functools.lru_cache(maxsize=4096)
-def _radial(model: str, m: int, n: int, hub_ratio, nu: float, n_r: int):
-    """R and dR/dr on the grid r_j = j / n_r (cached: the same modes come back photo after photo)."""
+def _radial(model: str, m: int, n: int, hub_ratio, nu: float, n_r: int, step: int = 1):
+    """R and dR/dr on the grid r_j = j / n_r, every step-th sample (j = 0, step, 2 step, ...: the
+    columns a reduced grid keeps); cached, the same modes come back photo after photo."""
     kw = {} if model in physics.MEMBRANE_MODELS else {"nu": nu}
     if hub_ratio is not None:
         kw["hub_ratio"] = hub_ratio
     mode = physics.get_mode(model, m, n, **kw)
-    r = np.arange(n_r) / n_r
+    r = np.arange(0, n_r, step) / n_r
     h = 0.25 / n_r
     R = physics.radial_shape(mode, r)
     dR = (physics.radial_shape(mode, r + h) - physics.radial_shape(mode, np.maximum(r - h, 0.0))) \
@@ -161,12 +162,14 @@ class TwoModeFit:
         return self.pair - self.single
 
 
-def _fields(model, m, n, hub, nu, r, th, phi_deg):
-    """u, du/dr, (1/r) du/dtheta of one mode on the grid r (j / n_r of the full grid) x th."""
-    R, dR = _radial(model, int(m), int(n), hub, float(nu), len(r))
+def _fields(model, m, n, hub, nu, r, th, phi_deg, *, n_r=None, step=1):
+    """u, du/dr, (1/r) du/dtheta of one mode on the grid r x th, where r = r_over_a[::step] of a
+    full grid r_over_a = j / n_r (n_r defaults to len(r): the full grid itself)."""
+    n_r = len(r) if n_r is None else int(n_r)
+    R, dR = _radial(model, int(m), int(n), hub, float(nu), n_r, int(step))
     a = m * (th[:, None] - math.radians(phi_deg))
     c, s = np.cos(a), np.sin(a)
-    rr = np.maximum(r, 0.5 / len(r))[None, :]
+    rr = np.maximum(r, 0.5 / n_r)[None, :]
     return R[None, :] * c, dR[None, :] * c, -m * R[None, :] / rr * s
 
 
@@ -223,7 +226,12 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
         return np.where(t_norm > 0, num / (e_norm * np.where(t_norm > 0, t_norm, 1.0)), 0.0)
 
     phi1 = float(phi_deg or 0.0)
-    u1, g1r, g1t = (x[:, sel].ravel() for x in _fields(model, m1, n1, hub, nu, r, th, phi1))
+    # The mode's radial functions on the reduced grid's own radii (3 j / 160 at step 3, not j / 54:
+    # evaluating them on j / len(r) drew every line 1.2 % too far out, which a second mode mixed
+    # in "corrected", so clean single modes were read as pairs).
+    n_full = len(pe.r_over_a)
+    u1, g1r, g1t = (x[:, sel].ravel()
+                    for x in _fields(model, m1, n1, hub, nu, r, th, phi1, n_r=n_full, step=step))
     G1 = g1r ** 2 + g1t ** 2
     single = float(corr_many((k_exp * u1 ** 2 / np.maximum(G1, 1e-18))[None])[0])
     best = TwoModeFit(single, single)
@@ -245,13 +253,13 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
     cg = np.array([[1.0, 2 * k, wt * wt] for k, (ph, wt) in zip(kc, combos)])
     # Every candidate's fields at once, (candidates, samples); then all the mixes in two
     # matrix products: rows of x (combo, candidate) = -A^2 / 2 s^2, of g2 = |grad|^2.
-    rr = np.maximum(r, 0.5 / len(r))[sel]
+    rr = np.maximum(r, 0.5 / n_full)[sel]
     cand = [(m2, n2, p) for m2, n2, phis in groups for p in phis]
     if not cand:
         return best
     Rs, dRs, Rt = [], [], []
     for m2, n2, phis in groups:
-        R, dR = _radial(model, int(m2), int(n2), hub, float(nu), len(r))
+        R, dR = _radial(model, int(m2), int(n2), hub, float(nu), n_full, step)
         Rs += [R[sel]] * len(phis)
         dRs += [dR[sel]] * len(phis)
         Rt += [-m2 * R[sel] / rr] * len(phis)

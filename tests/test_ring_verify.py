@@ -102,15 +102,19 @@ def _two_mode_pattern(model, m1, n1, phi1, m2, n2, phi2, weight, phase_deg, *, w
 
 
 @pytest.mark.parametrize("model,m,n,phi", [("clamped-plate", 2, 2, 20.0), ("free-plate", 4, 1, 7.0),
-                                           ("clamped-membrane", 0, 3, 0.0)])
+                                           ("clamped-membrane", 0, 3, 0.0), ("free-membrane", 0, 5, 0.0),
+                                           ("free-plate", 0, 3, 0.0), ("simply-supported-plate", 5, 6, 11.0)])
 def test_one_mode_is_not_explained_better_by_two(model, m, n, phi):
+    """A clean mode: the reduced grid's single-mode correlation is the full grid's (its lines
+    drawn at the right radii), and no second mode mixed in explains the sand better."""
     from chladni_vision.identify import TWO_MODE_GAIN
     from chladni_vision.verify import two_mode_fit
 
     pe = _pattern(model, m, n, phi)
-    phi_fit = pattern_scores(pe, [(model, m, n, None)])[0][1]
+    full, phi_fit = pattern_scores(pe, [(model, m, n, None)])[0]
     fit = two_mode_fit(pe, (model, m, n, None), phi_fit)
-    assert fit.single > 0.85 and fit.gain < 0.5 * TWO_MODE_GAIN
+    assert abs(fit.single - full) < 0.03, (fit, full)
+    assert fit.single > 0.85 and fit.gain < 0.5 * TWO_MODE_GAIN, fit
 
 
 @pytest.mark.parametrize("second,weight,phase", [((3, 2), 0.45, 0.0), ((2, 3), 0.5, 0.0), ((1, 2), 0.7, 90.0)])
@@ -147,7 +151,12 @@ def test_two_mode_fit_is_the_best_mix_evaluated_one_at_a_time():
         Tc = T - (w * T).sum() / w.sum()
         return (w * Ec * Tc).sum() / np.sqrt((w * Ec * Ec).sum() * (w * Tc * Tc).sum())
 
-    u1, a1, b1 = _fields(model, m1, n1, None, 0.3, r, th, phi1)
+    def fields(m, n, phi):
+        # on the full grid's radii, then the reduced grid's columns: an independent reference
+        # for where the reduced grid's radii lie (3 j / 160 at step 3)
+        return [x[:, ::3] for x in _fields(model, m, n, None, 0.3, pe.r_over_a, th, phi)]
+
+    u1, a1, b1 = fields(m1, n1, phi1)
     assert abs(fit.single - corr(u1 ** 2 / np.maximum(a1 ** 2 + b1 ** 2, 1e-18))) < 1e-9
     found, cands = {}, []
     for m2 in (1, 2, 3):
@@ -158,7 +167,7 @@ def test_two_mode_fit_is_the_best_mix_evaluated_one_at_a_time():
                 cands.append((m2, n2, phi2))
     cands.append((m1, n1, phi1 + 90.0 / m1))      # the degenerate partner
     for m2, n2, phi2 in cands:
-        u2, a2, b2 = _fields(model, m2, n2, None, 0.3, r, th, phi2)
+        u2, a2, b2 = fields(m2, n2, phi2)
         for ph in (0.0, 90.0):
             c, s = np.cos(np.radians(ph)), np.sin(np.radians(ph))
             for wt in (0.3, 0.6):
