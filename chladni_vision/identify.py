@@ -82,6 +82,11 @@ PATTERN_WEIGHT = 0.0
 #: held-out ones: 3 % of right answers flagged, 45 % of superpositions that were 'ok').
 TWO_MODE_GAIN = 0.06
 
+#: Confidence factor per predicted interior circle (within MISSED_RANGE_OVER_A) that no measured
+#: circle matched, and per strong measured circle that the mode leaves unexplained.
+MISSED_FACTOR, EXTRA_FACTOR = 0.75, 0.8
+MISSED_RANGE_OVER_A = (0.12, 0.955)
+
 #: Width (plate radii) of the band in which geometry reports rim-band ridges.
 RIM_BAND_WIDTH = 0.03
 
@@ -390,11 +395,14 @@ def _table(models: tuple, max_m: int, max_n: int, nu: float, hub_ratios: tuple) 
 
 def _p_detect(r_pred: np.ndarray) -> np.ndarray:
     """Chance that geometry finds a predicted circle at r/a: lower in the dead centre (a sand
-    blob) and within ~0.1 a of the rim, where the rim's own sand, its shadow or the clamp ring
-    and the plate mask's margin hide it."""
+    blob), and only beyond ~0.95 a, where geometry stops looking (its ridges end at 0.96 a; the
+    plate mask's margin and the rim's own sand). A free edge's outermost circle (0.86-0.96 a) is
+    seen as reliably as the inner ones: on 370 seeded renders whose inner circles were all found,
+    71 of 71 such circles were found too; a cheap miss there let a free edge's (m, n + 1) take
+    the mass of a clamped plate's (m, n), whose inner radii it shares."""
     p = np.full(r_pred.shape, 0.92)
     p = np.where(r_pred < 0.12, 0.5, p)
-    return np.where(r_pred > 0.86, np.interp(r_pred, [0.86, 0.95, 1.0], [0.92, 0.35, 0.25]), p)
+    return np.where(r_pred > 0.95, np.interp(r_pred, [0.95, 0.965, 1.0], [0.92, 0.5, 0.25]), p)
 
 
 def _assign(match: np.ndarray, miss: np.ndarray, extra: np.ndarray):
@@ -677,8 +685,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # be none of them, so the confidence also carries how clean the fit is.
     strong = (meas.coverage >= 0.5) & (meas.strength > 0) \
         & (_relative_strength(meas.strength) >= STRONG_REL)
-    n_missed_inner = sum(1 for k in missed if 0.12 <= pr[k] <= 0.94)
-    fit = (0.75 ** n_missed_inner) * (0.8 ** sum(1 for j in extra_idx if strong[j]))
+    n_missed_inner = sum(1 for k in missed if MISSED_RANGE_OVER_A[0] <= pr[k] <= MISSED_RANGE_OVER_A[1])
+    fit = (MISSED_FACTOR ** n_missed_inner) * (EXTRA_FACTOR ** sum(1 for j in extra_idx if strong[j]))
     if zs:
         fit *= math.exp(-0.5 * max(0.0, max(zs) - 3.0) ** 2)
         # Circles seen over a small part of their circumference are weaker evidence of the mode.

@@ -429,3 +429,18 @@ def test_doubted_lone_diameter_and_unseen_diameters_lower_the_confidence_not_the
     unseen = identify(meas)
     if unseen and unseen.m >= 1:
         assert unseen.confidence < 0.6 * plain.confidence
+
+
+@pytest.mark.parametrize("m,n", [(4, 4), (2, 3), (1, 3)])
+def test_a_missed_outer_circle_of_a_free_edge_counts_against_it(m, n):
+    """A clamped plate's (m, n) shares its inner radii with a free edge's (m, n + 1), whose
+    outermost circle lies at 0.92-0.95 a: geometry finds such circles as reliably as the inner
+    ones, so not seeing it is evidence for the clamped plate (a weak nodal-rim cue only)."""
+    r = np.array(physics.get_mode("clamped-plate", m, n).circle_radii_over_a)
+    meas = Measurement(m_scores={m: 0.8, m + 1: 0.5, 0: 0.0}, radii_over_a=r + 0.002,
+                       radii_std_over_a=np.full(len(r), 0.004), rim_is_nodal=0.6, centre_blob=True)
+    idf = identify(meas)
+    assert (idf.model, idf.m, idf.n) == ("clamped-plate", m, n)
+    assert idf.confidence > 0.8
+    free = sum(a["score"] for a in idf.alternatives if a["model"] in FREE_EDGE_MODELS and a["n"] == n + 1)
+    assert free < 0.2
