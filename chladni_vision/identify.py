@@ -49,6 +49,8 @@ FREE_EDGE_MODELS = ("free-membrane", "free-plate", "centre-held-plate")
 #: centre-held disc is the classic Chladni set-up, so it wins their tie.
 DEFAULT_MODEL_PRIOR = {"clamped-membrane": 1.0, "free-membrane": 1.0, "clamped-plate": 1.0,
                        "simply-supported-plate": 1.0, "free-plate": 0.8, "centre-held-plate": 1.0}
+#: Models whose m >= 1 modes are the same patterns (see _log_prior).
+SHARED_M1_MODELS = ("free-plate", "centre-held-plate")
 #: Centre-held variants averaged over: point support (None) and clamped hubs of radius b/a.
 DEFAULT_HUB_RATIOS = (None, 0.02, 0.05, 0.1)
 
@@ -537,6 +539,24 @@ def _apply_verifier(verifier, tab: _Table, log_post: np.ndarray, n_verify: int, 
     return log_post + weight * per_group[tab.group], info
 
 
+def _log_prior(tab: _Table, prior: dict, models):
+    """log prior per hypothesis, and the part of it that only weighs patterns (see identify).
+
+    The free and the centre-held plate share every m >= 1 mode (the same radii, the same
+    pattern): for the choice of the label the two split one model's prior between them in the
+    ratio of theirs, or each such pattern would weigh ~1.8 x one of any other model (a clamped
+    plate's (m, n) lost to a free edge's (m, n + 1) with the same inner radii and a missed outer
+    circle). Which model names the chosen label keeps the unsplit priors (returned second: the
+    log of the split, to subtract)."""
+    w = np.array([max(prior.get(mo, 1.0), 1e-12) for mo in tab.model])
+    split = np.zeros(len(w))
+    shared = [mo for mo in SHARED_M1_MODELS if mo in models]
+    if len(shared) > 1:
+        total = sum(max(prior.get(mo, 1.0), 1e-12) for mo in shared)
+        split = np.where(np.isin(np.array(tab.model), shared) & (tab.m >= 1), -math.log(total), 0.0)
+    return np.log(w) + split, split
+
+
 def _lone_doubt(details):
     """geometry's details['lone_diameter']['doubt'] as a float, or None."""
     lone = (details or {}).get("lone_diameter") if isinstance(details, dict) else None
@@ -625,8 +645,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     radii_ll, ptr = _assign(match, miss, extra)
 
     m_ll = meas.m_log_evidence(int(max_m), m_sharpness, m_floor)
-    log_post = (radii_ll + m_ll[tab.m] + tab.log_variant
-                + np.log([max(prior.get(mo, 1.0), 1e-12) for mo in tab.model])
+    log_prior, split = _log_prior(tab, prior, models)
+    log_post = (radii_ll + m_ll[tab.m] + tab.log_variant + log_prior
                 + _edge_log_lik(meas, nodal_rim, np.array(tab.model), tab.m))
     pattern = None
     if verifier is not None:
@@ -639,13 +659,14 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # share labels), then the model and its best variant within that label.
     n_groups = int(tab.group.max()) + 1
     p_group = np.bincount(tab.group, weights=p, minlength=n_groups)
+    p_named = np.bincount(tab.group, weights=p * np.exp(-split), minlength=n_groups)
     label = tab.m * 1000 + tab.n
     _, label_idx = np.unique(label, return_inverse=True)
     p_labels = np.bincount(label_idx, weights=p)
     in_label = label_idx == int(np.argmax(p_labels))
     groups_in_label = np.zeros(n_groups, dtype=bool)
     groups_in_label[tab.group[in_label]] = True
-    g_best = int(np.argmax(np.where(groups_in_label, p_group, -1.0)))
+    g_best = int(np.argmax(np.where(groups_in_label, p_named, -1.0)))
     best_i = int(np.argmax(np.where(tab.group == g_best, p, -1.0)))
     best_model, best_m, best_n = tab.model[best_i], int(tab.m[best_i]), int(tab.n[best_i])
     model_arr = np.array(tab.model)

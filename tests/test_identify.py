@@ -444,3 +444,20 @@ def test_a_missed_outer_circle_of_a_free_edge_counts_against_it(m, n):
     assert idf.confidence > 0.8
     free = sum(a["score"] for a in idf.alternatives if a["model"] in FREE_EDGE_MODELS and a["n"] == n + 1)
     assert free < 0.2
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_a_pattern_shared_by_two_models_weighs_as_one(n):
+    """A centre-held plate's (0, n) and the (1, n) that it shares with the free plate have nearly
+    equal radii: with radii that favour neither and diameters that lean to none (m = 0), the
+    answer is (0, n); counting the shared (1, n) once per model that has it (x 1.8) made it (1, n)."""
+    r = (np.array(physics.get_mode("centre-held-plate", 0, n).circle_radii_over_a)
+         + np.array(physics.get_mode("centre-held-plate", 1, n).circle_radii_over_a)) / 2
+    meas = Measurement(m_scores={0: 0.27, 1: 0.24, 2: 0.2, 3: 0.18}, radii_over_a=r,
+                       radii_std_over_a=np.full(len(r), 0.005), rim_is_nodal=0.4, centre_blob=True)
+    idf = identify(meas)
+    assert (idf.model, idf.m, idf.n) == ("centre-held-plate", 0, n)
+    assert 0.4 < idf.confidence < 0.8          # the diameters lean to m = 0 only slightly
+    # the shared (1, n) is still named by the same models, in their prior's ratio
+    alt = {(a["model"], a["m"], a["n"]) for a in idf.alternatives}
+    assert ("free-plate", 1, n) in alt
