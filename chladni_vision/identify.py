@@ -72,9 +72,11 @@ M_OVERRULED_MARGIN, M_OVERRULED_FACTOR = 0.3, 0.4
 #: A reported m >= 1 that is not the number of diameters geometry traced (when it traced
 #: any: "none seen" is weak evidence, see M0_MAX_GAIN): confidence x M_UNCOUNTED_FACTOR.
 M_UNCOUNTED_FACTOR = 0.3
-#: A reported m >= 1 where geometry traced no diameter at all (m = 0): confidence x this
-#: (milder: thin diameters vanish in sparse sand).
-M_UNSEEN_FACTOR = 0.5
+#: A reported m >= 1 where geometry traced no diameter at all (m = 0): confidence x this. The
+#: label is not changed (thin diameters vanish in sparse sand), but such answers were right in
+#: 2 of 13 cases on 342 cached renders (7 of the 11 wrong ones were m = 0 patterns: a free
+#: plate's (1, n) for a centre-held plate's (0, n), circles read as a high-m mode).
+M_UNSEEN_FACTOR = 0.3
 #: A reported m = 1 whose lone diameter geometry doubts (details['lone_diameter']['doubt']):
 #: confidence x (1 - LONE_DOUBT_WEIGHT * doubt).
 LONE_DOUBT_WEIGHT = 0.7

@@ -423,12 +423,13 @@ def test_doubted_lone_diameter_and_unseen_diameters_lower_the_confidence_not_the
         details = {"lone_diameter": {"doubt": 0.6, "rival_m": 0}}
 
     assert Measurement.from_geometry(G()).lone_doubt == pytest.approx(0.6)
-    # geometry traced no diameter (m = 0) but the answer has one: less confident
+    # geometry traced no diameter (m = 0) but the answer has one: much less confident (on
+    # renders such answers were mostly wrong)
     _, meas = _measure("clamped-membrane", 1, 2, np.random.default_rng(7))
     meas.m = 0
     unseen = identify(meas)
-    if unseen and unseen.m >= 1:
-        assert unseen.confidence < 0.6 * plain.confidence
+    assert unseen and (unseen.m, unseen.n) == (1, 2)
+    assert unseen.confidence < 0.4 * plain.confidence
 
 
 @pytest.mark.parametrize("m,n", [(4, 4), (2, 3), (1, 3)])
