@@ -82,9 +82,11 @@ M_UNSEEN_FACTOR = 0.3
 LONE_DOUBT_WEIGHT = 0.7
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
-#: not_a_single_mode (verify.two_mode_fit; threshold chosen on 240 renders, checked on 200
-#: held-out ones: 3 % of right answers flagged, 45 % of superpositions that were 'ok').
-TWO_MODE_GAIN = 0.06
+#: not_a_single_mode (verify.two_mode_fit). With the templates drawn at the right radii, right
+#: answers on 342 cached renders gain at most 0.054 (95th percentile 0.02) and the superpositions
+#: flagged gain >= 0.086; 0.07 keeps a margin on both sides (real plates fit their ideal model
+#: less well than renders do).
+TWO_MODE_GAIN = 0.07
 
 #: Confidence factor per predicted interior circle (within MISSED_RANGE_OVER_A) that no measured
 #: circle matched, and per strong measured circle that the mode leaves unexplained.
