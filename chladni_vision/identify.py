@@ -49,6 +49,8 @@ FREE_EDGE_MODELS = ("free-membrane", "free-plate", "centre-held-plate")
 #: centre-held disc is the classic Chladni set-up, so it wins their tie.
 DEFAULT_MODEL_PRIOR = {"clamped-membrane": 1.0, "free-membrane": 1.0, "clamped-plate": 1.0,
                        "simply-supported-plate": 1.0, "free-plate": 0.8, "centre-held-plate": 1.0}
+#: Models whose m >= 1 modes are the same patterns (see _log_prior).
+SHARED_M1_MODELS = ("free-plate", "centre-held-plate")
 #: Centre-held variants averaged over: point support (None) and clamped hubs of radius b/a.
 DEFAULT_HUB_RATIOS = (None, 0.02, 0.05, 0.1)
 
@@ -70,17 +72,26 @@ M_OVERRULED_MARGIN, M_OVERRULED_FACTOR = 0.3, 0.4
 #: A reported m >= 1 that is not the number of diameters geometry traced (when it traced
 #: any: "none seen" is weak evidence, see M0_MAX_GAIN): confidence x M_UNCOUNTED_FACTOR.
 M_UNCOUNTED_FACTOR = 0.3
-#: A reported m >= 1 where geometry traced no diameter at all (m = 0): confidence x this
-#: (milder: thin diameters vanish in sparse sand).
-M_UNSEEN_FACTOR = 0.5
+#: A reported m >= 1 where geometry traced no diameter at all (m = 0): confidence x this. The
+#: label is not changed (thin diameters vanish in sparse sand), but such answers were right in
+#: 2 of 13 cases on 342 cached renders (7 of the 11 wrong ones were m = 0 patterns: a free
+#: plate's (1, n) for a centre-held plate's (0, n), circles read as a high-m mode).
+M_UNSEEN_FACTOR = 0.3
 #: A reported m = 1 whose lone diameter geometry doubts (details['lone_diameter']['doubt']):
 #: confidence x (1 - LONE_DOUBT_WEIGHT * doubt).
 LONE_DOUBT_WEIGHT = 0.7
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
-#: not_a_single_mode (verify.two_mode_fit; threshold chosen on 240 renders, checked on 200
-#: held-out ones: 3 % of right answers flagged, 45 % of superpositions that were 'ok').
-TWO_MODE_GAIN = 0.06
+#: not_a_single_mode (verify.two_mode_fit). With the templates drawn at the right radii, right
+#: answers on 342 cached renders gain at most 0.054 (95th percentile 0.02) and the superpositions
+#: flagged gain >= 0.086; 0.07 keeps a margin on both sides (real plates fit their ideal model
+#: less well than renders do).
+TWO_MODE_GAIN = 0.07
+
+#: Confidence factor per predicted interior circle (within MISSED_RANGE_OVER_A) that no measured
+#: circle matched, and per strong measured circle that the mode leaves unexplained.
+MISSED_FACTOR, EXTRA_FACTOR = 0.75, 0.8
+MISSED_RANGE_OVER_A = (0.12, 0.955)
 
 #: Width (plate radii) of the band in which geometry reports rim-band ridges.
 RIM_BAND_WIDTH = 0.03
@@ -390,11 +401,14 @@ def _table(models: tuple, max_m: int, max_n: int, nu: float, hub_ratios: tuple) 
 
 def _p_detect(r_pred: np.ndarray) -> np.ndarray:
     """Chance that geometry finds a predicted circle at r/a: lower in the dead centre (a sand
-    blob) and within ~0.1 a of the rim, where the rim's own sand, its shadow or the clamp ring
-    and the plate mask's margin hide it."""
+    blob), and only beyond ~0.95 a, where geometry stops looking (its ridges end at 0.96 a; the
+    plate mask's margin and the rim's own sand). A free edge's outermost circle (0.86-0.96 a) is
+    seen as reliably as the inner ones: on 370 seeded renders whose inner circles were all found,
+    71 of 71 such circles were found too; a cheap miss there let a free edge's (m, n + 1) take
+    the mass of a clamped plate's (m, n), whose inner radii it shares."""
     p = np.full(r_pred.shape, 0.92)
     p = np.where(r_pred < 0.12, 0.5, p)
-    return np.where(r_pred > 0.86, np.interp(r_pred, [0.86, 0.95, 1.0], [0.92, 0.35, 0.25]), p)
+    return np.where(r_pred > 0.95, np.interp(r_pred, [0.95, 0.965, 1.0], [0.92, 0.5, 0.25]), p)
 
 
 def _assign(match: np.ndarray, miss: np.ndarray, extra: np.ndarray):
@@ -529,6 +543,24 @@ def _apply_verifier(verifier, tab: _Table, log_post: np.ndarray, n_verify: int, 
     return log_post + weight * per_group[tab.group], info
 
 
+def _log_prior(tab: _Table, prior: dict, models):
+    """log prior per hypothesis, and the part of it that only weighs patterns (see identify).
+
+    The free and the centre-held plate share every m >= 1 mode (the same radii, the same
+    pattern): for the choice of the label the two split one model's prior between them in the
+    ratio of theirs, or each such pattern would weigh ~1.8 x one of any other model (a clamped
+    plate's (m, n) lost to a free edge's (m, n + 1) with the same inner radii and a missed outer
+    circle). Which model names the chosen label keeps the unsplit priors (returned second: the
+    log of the split, to subtract)."""
+    w = np.array([max(prior.get(mo, 1.0), 1e-12) for mo in tab.model])
+    split = np.zeros(len(w))
+    shared = [mo for mo in SHARED_M1_MODELS if mo in models]
+    if len(shared) > 1:
+        total = sum(max(prior.get(mo, 1.0), 1e-12) for mo in shared)
+        split = np.where(np.isin(np.array(tab.model), shared) & (tab.m >= 1), -math.log(total), 0.0)
+    return np.log(w) + split, split
+
+
 def _lone_doubt(details):
     """geometry's details['lone_diameter']['doubt'] as a float, or None."""
     lone = (details or {}).get("lone_diameter") if isinstance(details, dict) else None
@@ -617,8 +649,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     radii_ll, ptr = _assign(match, miss, extra)
 
     m_ll = meas.m_log_evidence(int(max_m), m_sharpness, m_floor)
-    log_post = (radii_ll + m_ll[tab.m] + tab.log_variant
-                + np.log([max(prior.get(mo, 1.0), 1e-12) for mo in tab.model])
+    log_prior, split = _log_prior(tab, prior, models)
+    log_post = (radii_ll + m_ll[tab.m] + tab.log_variant + log_prior
                 + _edge_log_lik(meas, nodal_rim, np.array(tab.model), tab.m))
     pattern = None
     if verifier is not None:
@@ -631,13 +663,14 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # share labels), then the model and its best variant within that label.
     n_groups = int(tab.group.max()) + 1
     p_group = np.bincount(tab.group, weights=p, minlength=n_groups)
+    p_named = np.bincount(tab.group, weights=p * np.exp(-split), minlength=n_groups)
     label = tab.m * 1000 + tab.n
     _, label_idx = np.unique(label, return_inverse=True)
     p_labels = np.bincount(label_idx, weights=p)
     in_label = label_idx == int(np.argmax(p_labels))
     groups_in_label = np.zeros(n_groups, dtype=bool)
     groups_in_label[tab.group[in_label]] = True
-    g_best = int(np.argmax(np.where(groups_in_label, p_group, -1.0)))
+    g_best = int(np.argmax(np.where(groups_in_label, p_named, -1.0)))
     best_i = int(np.argmax(np.where(tab.group == g_best, p, -1.0)))
     best_model, best_m, best_n = tab.model[best_i], int(tab.m[best_i]), int(tab.n[best_i])
     model_arr = np.array(tab.model)
@@ -677,8 +710,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # be none of them, so the confidence also carries how clean the fit is.
     strong = (meas.coverage >= 0.5) & (meas.strength > 0) \
         & (_relative_strength(meas.strength) >= STRONG_REL)
-    n_missed_inner = sum(1 for k in missed if 0.12 <= pr[k] <= 0.94)
-    fit = (0.75 ** n_missed_inner) * (0.8 ** sum(1 for j in extra_idx if strong[j]))
+    n_missed_inner = sum(1 for k in missed if MISSED_RANGE_OVER_A[0] <= pr[k] <= MISSED_RANGE_OVER_A[1])
+    fit = (MISSED_FACTOR ** n_missed_inner) * (EXTRA_FACTOR ** sum(1 for j in extra_idx if strong[j]))
     if zs:
         fit *= math.exp(-0.5 * max(0.0, max(zs) - 3.0) ** 2)
         # Circles seen over a small part of their circumference are weaker evidence of the mode.

@@ -423,9 +423,42 @@ def test_doubted_lone_diameter_and_unseen_diameters_lower_the_confidence_not_the
         details = {"lone_diameter": {"doubt": 0.6, "rival_m": 0}}
 
     assert Measurement.from_geometry(G()).lone_doubt == pytest.approx(0.6)
-    # geometry traced no diameter (m = 0) but the answer has one: less confident
+    # geometry traced no diameter (m = 0) but the answer has one: much less confident (on
+    # renders such answers were mostly wrong)
     _, meas = _measure("clamped-membrane", 1, 2, np.random.default_rng(7))
     meas.m = 0
     unseen = identify(meas)
-    if unseen and unseen.m >= 1:
-        assert unseen.confidence < 0.6 * plain.confidence
+    assert unseen and (unseen.m, unseen.n) == (1, 2)
+    assert unseen.confidence < 0.4 * plain.confidence
+
+
+@pytest.mark.parametrize("m,n", [(4, 4), (2, 3), (1, 3)])
+def test_a_missed_outer_circle_of_a_free_edge_counts_against_it(m, n):
+    """A clamped plate's (m, n) shares its inner radii with a free edge's (m, n + 1), whose
+    outermost circle lies at 0.92-0.95 a: geometry finds such circles as reliably as the inner
+    ones, so not seeing it is evidence for the clamped plate (a weak nodal-rim cue only)."""
+    r = np.array(physics.get_mode("clamped-plate", m, n).circle_radii_over_a)
+    meas = Measurement(m_scores={m: 0.8, m + 1: 0.5, 0: 0.0}, radii_over_a=r + 0.002,
+                       radii_std_over_a=np.full(len(r), 0.004), rim_is_nodal=0.6, centre_blob=True)
+    idf = identify(meas)
+    assert (idf.model, idf.m, idf.n) == ("clamped-plate", m, n)
+    assert idf.confidence > 0.8
+    free = sum(a["score"] for a in idf.alternatives if a["model"] in FREE_EDGE_MODELS and a["n"] == n + 1)
+    assert free < 0.2
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_a_pattern_shared_by_two_models_weighs_as_one(n):
+    """A centre-held plate's (0, n) and the (1, n) that it shares with the free plate have nearly
+    equal radii: with radii that favour neither and diameters that lean to none (m = 0), the
+    answer is (0, n); counting the shared (1, n) once per model that has it (x 1.8) made it (1, n)."""
+    r = (np.array(physics.get_mode("centre-held-plate", 0, n).circle_radii_over_a)
+         + np.array(physics.get_mode("centre-held-plate", 1, n).circle_radii_over_a)) / 2
+    meas = Measurement(m_scores={0: 0.27, 1: 0.24, 2: 0.2, 3: 0.18}, radii_over_a=r,
+                       radii_std_over_a=np.full(len(r), 0.005), rim_is_nodal=0.4, centre_blob=True)
+    idf = identify(meas)
+    assert (idf.model, idf.m, idf.n) == ("centre-held-plate", 0, n)
+    assert 0.4 < idf.confidence < 0.8          # the diameters lean to m = 0 only slightly
+    # the shared (1, n) is still named by the same models, in their prior's ratio
+    alt = {(a["model"], a["m"], a["n"]) for a in idf.alternatives}
+    assert ("free-plate", 1, n) in alt
