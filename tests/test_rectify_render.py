@@ -110,11 +110,28 @@ def test_clamped_membrane_rim_is_the_rings_inner_edge(tilt, seed, with_camera):
 
 
 def test_rim_pose_guess_is_reported_as_ambiguous():
-    """A bare plate gives no concentric evidence: the pose rests on the photographer's aim."""
-    r = _render("free-plate", 2, 1, 20, seed=4)
+    """A bare plate (a few grains, no pattern) gives no concentric or symmetric evidence: the
+    pose rests on the photographer's aim."""
+    r = _render("free-plate", 2, 1, 20, seed=4, sand=synthetic.Sand(n_grains=200))
     rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
     assert rect and rect.details["pose_choice"] == "optical axis nearest the plate centre"
     assert rect.details["pose_ambiguous"] is True and rect.details["alternative_center_shift"] > 10.0
+
+
+def test_rim_pose_from_the_patterns_point_symmetry():
+    """Aimed 50 mm off the plate's centre the aim rule takes the wrong pose (30 px off here);
+    the sand's nodal pattern, unchanged by a half turn about the true centre, decides."""
+    cam = synthetic.default_camera((1200, 900))
+    sc = synthetic.Scene(model="free-plate", m=3, n=1, camera=cam, pose=synthetic.Pose(
+        tilt_deg=20, tilt_azimuth_deg=35, roll_deg=7, target_mm=(40.0, -30.0)))
+    r = synthetic.render(sc, seed=1)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and rect.details["pose_choice"] == "point symmetry of the pattern"
+    assert rect.details["pose_ambiguous"] is False and rect.details["alternative_center_shift"] > 10.0
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.0      # px
+    c_err, r_err = _errors(r, rect)
+    assert c_err < 0.3 and abs(r_err) < 0.5
 
 
 def test_rectangular_membrane_is_not_circular():

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import Camera
-from ._core import Rectification, apply_h, as_grey8, camera_for, failed, finish, undistort_px
+from ._core import (Rectification, apply_h, as_grey8, camera_for, distort_px, failed, finish, has_distortion,
+                    undistort_px)
 from .conic import circle_poses, ellipse_distance, ellipse_from_conic, fit_conic
 
 _MAX_SIDE = 640          # px: long side of the reduced image for the search
@@ -65,6 +66,10 @@ class RimFit:
     polarity: int = 0
     concentric: list = field(default_factory=list)
     details: dict = field(default_factory=dict)
+    #: the reduced (INTER_AREA) copy of the photo the search ran on, and its scale (photo px per
+    #: reduced px): the pose check by symmetry reads the pattern from it.
+    reduced: np.ndarray | None = field(default=None, repr=False)
+    reduced_scale: float = 1.0
 
     def __bool__(self) -> bool:
         return bool(self.ok)
@@ -612,7 +617,8 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             why = ("no elliptic edge was found" if top is None else
                    f"the best elliptic border fits {100 * top[1]:.0f} % of its perimeter"
                    + ("" if top[2] >= _MIN_SUSTAINED else " and is a line, not the border of a region"))
-            return RimFit(False, f"not circular: no circular plate rim found ({why})", details=details)
+            return RimFit(False, f"not circular: no circular plate rim found ({why})", details=details,
+                          reduced=small, reduced_scale=sx)
         best_fit = max(b[1] for b in credible)
         strong = [b for b in credible if b[1] >= 0.75 * best_fit]
         # A weaker border concentric with a strong one and enclosing it is the plate around its
@@ -661,7 +667,8 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             conc.append((of[0], "ring-outer", of[3]))
     for ce, kind in concentric:
         conc.append((_scale_ellipse(ce, sx), kind, None))
-    return RimFit(True, None, e_fit, pts, inl, resid, float(cov), int(pol), conc, details)
+    return RimFit(True, None, e_fit, pts, inl, resid, float(cov), int(pol), conc, details,
+                  reduced=small, reduced_scale=sx)
 
 
 def _ransac_conics(q, tol, rng, iters):
@@ -891,6 +898,87 @@ def _pose_for(C, K, others, pp_rule=True):
     return sols[k]
 
 
+#: Top-view radius (px) at which the pattern's point symmetry is read; and the margins of the
+#: decision (normalised correlations): the two views' evidence summed, and how far one view may
+#: contradict it.
+_SYM_R = 128
+_SYM_MIN_VOTE = 0.05
+_SYM_MAX_CONTRA = 0.02
+
+
+def _symmetry_votes(rim: RimFit, cam, sols, size):
+    """Which of the conic's two poses puts the plate centre where the sand pattern's centre is.
+
+    Every single mode's nodal set on a circular plate (cos(m theta) f(r): the lines, the
+    circles, a centre bolt, mounds of light powder) is unchanged by a half turn about the
+    plate's centre, and in a top view that centre is the origin only for the right pose (the
+    other pose maps the true centre elsewhere, by its ``alternative_center_shift``). In each
+    pose's top view (read from the reduced photo, high-passed, rim excluded) the correlation of
+    the view with its half turn is compared at the two candidate centres: z_k = (that view's
+    correlation at candidate 0) - (at candidate 1). Returns (z0, z1), positive favouring pose
+    0, or None when there is no reduced image.
+    """
+    import cv2
+
+    small = rim.reduced
+    if small is None or len(sols) != 2:
+        return None
+    w, h = size
+    sx, sy = w / small.shape[1], h / small.shape[0]
+    R = _SYM_R
+    u = (np.arange(2 * R + 1, dtype=np.float64) - R) / R
+    X, Y = np.meshgrid(u, u)
+    r = np.hypot(X, Y)
+    win = np.clip((0.88 - r) / 0.15, 0.0, 1.0) ** 2        # inside the rim (and sand piled on it)
+    grid = np.column_stack((X.ravel(), Y.ravel()))
+    nc = 2 * R // 8 + 1
+    uc = u[::8]
+    coarse = np.column_stack([v.ravel() for v in np.meshgrid(uc, uc)])
+    fine = np.broadcast_to(np.arange(2 * R + 1, dtype=np.float32)[None, :] / 8.0, X.shape).copy()
+    img = small.astype(np.float32)
+    centres = [apply_h(np.linalg.inv(s_["H_circle_from_img"]), [[0.0, 0.0]])[0] for s_ in sols]
+    z = []
+    for k, s_ in enumerate(sols):
+        H = s_["H_circle_from_img"]
+        q = apply_h(np.linalg.inv(H), grid)
+        if has_distortion(cam):
+            # The lens's displacement is smooth: exact on an 8 px grid, bilinear between.
+            cq = apply_h(np.linalg.inv(H), coarse)
+            dq = (distort_px(cq, cam) - cq).reshape(nc, nc, 2).astype(np.float32)
+            q = q + cv2.remap(dq, fine, fine.T.copy(), cv2.INTER_LINEAR).reshape(-1, 2)
+        mx = ((q[:, 0] + 0.5) / sx - 0.5).reshape(X.shape).astype(np.float32)
+        my = ((q[:, 1] + 0.5) / sy - 0.5).reshape(X.shape).astype(np.float32)
+        T = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        hp = T - cv2.GaussianBlur(T, (0, 0), 0.08 * R)      # the lines, not the light's gradient
+        a = hp * win
+        a -= (a.sum() / win.sum()) * win
+        e = float((a * a).sum())
+        if not e > 0:
+            return None
+        # Correlation of a with its half turn about a point c, sum_x a(x) a(2c - x): largest at
+        # the pattern's centre. Read at this view's origin and at the other pose's centre.
+        p_other = apply_h(H, [centres[1 - k]])[0]           # the other pose's centre, this view
+        idx = np.arange(2 * R + 1, dtype=np.float32)
+        rx = np.broadcast_to((2 * R + 2 * R * p_other[0]) - idx[None, :], a.shape)
+        ry = np.broadcast_to((2 * R + 2 * R * p_other[1]) - idx[:, None], a.shape)
+        turned = cv2.remap(a, np.ascontiguousarray(rx, np.float32), np.ascontiguousarray(ry, np.float32),
+                           cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        at_other = float((a * turned).sum()) / e
+        at_own = float((a * a[::-1, ::-1]).sum()) / e
+        z.append(at_own - at_other if k == 0 else at_other - at_own)
+    return float(z[0]), float(z[1])
+
+
+def _symmetry_choice(z):
+    """The pose index the symmetry votes decide (None: undecided)."""
+    if z is None:
+        return None
+    tot = z[0] + z[1]
+    if abs(tot) < _SYM_MIN_VOTE or min(z[0] * np.sign(tot), z[1] * np.sign(tot)) < -_SYM_MAX_CONTRA:
+        return None
+    return 0 if tot > 0 else 1
+
+
 def _affine_h(ellipse_u) -> np.ndarray:
     """Undistorted px -> circle frame (radii): the affine map of the rim's ellipse onto the unit
     circle (x along the ellipse's major axis). Exact only for a fronto-parallel plate."""
@@ -971,11 +1059,20 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
             details["pose_misfit"] = [float(m) for m in mis]
             ambiguous = not (min(mis) < 0.5 * max(mis))
         else:
-            pp = np.array([[K[0, 2], K[1, 2]]])
-            hits = [float(np.hypot(*apply_h(s["H_circle_from_img"], pp)[0])) for s in sols]
-            k = int(np.argmin(hits))
-            details["pose_choice"] = "optical axis nearest the plate centre"
-            ambiguous = True
+            z = _symmetry_votes(rim, cam, sols, (w, h))
+            k_sym = _symmetry_choice(z)
+            if z is not None:
+                details["pose_symmetry"] = [round(v, 4) for v in z]
+            if k_sym is not None:
+                k = k_sym
+                details["pose_choice"] = "point symmetry of the pattern"
+                ambiguous = False
+            else:
+                pp = np.array([[K[0, 2], K[1, 2]]])
+                hits = [float(np.hypot(*apply_h(s["H_circle_from_img"], pp)[0])) for s in sols]
+                k = int(np.argmin(hits))
+                details["pose_choice"] = "optical axis nearest the plate centre"
+                ambiguous = True
         other, sol = sols[1 - k], sols[k]
         # How different the rejected solution is: where it puts the plate centre, in this frame.
         c_alt = apply_h(np.linalg.inv(other["H_circle_from_img"]), [[0.0, 0.0]])
