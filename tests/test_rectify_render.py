@@ -245,3 +245,22 @@ def test_affine_rim_model(tilt):
         # ~R (R / D) sin(tilt) away: the pinhole result is much better, the shift says so.
         assert c_err > 3.0 and abs(shift - c_err) < 0.3 * c_err
         assert rect.details["centre_uncertainty_mm"] > c_err
+
+
+@pytest.mark.parametrize("plate,hard,light_deg", [("spruce", 0.3, 45.0), ("brass", 0.0, 136.0)])
+def test_rim_is_the_plates_edge_not_its_shadows(plate, hard, light_deg):
+    """A light table: the plate's shadow is a soft dark halo (offset from the lamp) whose outer
+    border is the outermost region border. The plate's own edge is the crisp step inside it
+    (where the plate is as dark as its shadow, it is not seen; the lit side fixes the fit)."""
+    cam = synthetic.default_camera((1200, 900))
+    sc = synthetic.Scene(model="free-plate", m=2, n=1, camera=cam, rig=None,
+                         pose=synthetic.Pose(tilt_deg=17, tilt_azimuth_deg=35, roll_deg=7),
+                         look=synthetic.Look(plate=plate, table="white-paper", clutter=0),
+                         degrade=synthetic.Degradations(hard_light=hard, light_angle_deg=light_deg))
+    r = synthetic.render(sc, seed=3)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and rect.details["shadow"] == "soft border"
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.5      # px (27-79 px before)
+    c_err, r_err = _errors(r, rect)
+    assert c_err < 1.0 and abs(r_err) < 0.5

@@ -385,11 +385,66 @@ def _ring_inner(img, outer, n=180):
                     "ring_inlier_fraction": float(inl.sum() / n)}
 
 
-def _outermost_peak(grad_abs, thresh):
+#: An edge is crisp when its peak gradient is this many times its mean gradient over
+#: +-_SHARP_HALF_PX (photo px) around the peak: a plate's or a clamp ring's edge (blur of a few
+#: px) against a shadow's penumbra (tens of px), whose ratio is ~1.
+_SHARP_RATIO = 1.8
+_SHARP_HALF_PX = 8.0
+
+
+def _soft_fraction(small, e, sx, n=90, crisp_points=False):
+    """Fraction of the visible angles where the edge across ellipse e is soft: its peak
+    gradient under _SHARP_RATIO x its mean gradient over +-_SHARP_HALF_PX (photo px) about the
+    peak. Read on the reduced image ``small`` (INTER_AREA only, so no blur is added; ``sx``
+    photo px per reduced px). A plate's or a clamp ring's edge: ~0; a shadow's penumbra all
+    round: ~1; the outline of a plate and its offset shadow: the shadow's side."""
+    h, w = small.shape
+    pts, nrm, _ = _ellipse_points(e, n)
+    half = max(3.0, _SHARP_HALF_PX / sx)
+    offs = np.arange(-2 * half, 2 * half + 0.25, 0.5)
+    P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
+    vis = np.all((P[..., 0] >= 0) & (P[..., 0] <= w - 1) & (P[..., 1] >= 0) & (P[..., 1] <= h - 1), axis=1)
+    if vis.sum() < 10:
+        return (0.0, pts[:0]) if crisp_points else 0.0
+    prof = _sample(small, P[vis])
+    ga = np.abs(np.gradient(prof, axis=1))
+    mid = np.abs(offs) <= half                        # the peak within the inner half of the window
+    j = np.argmax(np.where(mid[None, :], ga, -1.0), axis=1)
+    k = int(round(half / 0.5))
+    r = np.arange(len(j))
+    lo, hi = np.clip(j - k, 0, len(offs) - 1), np.clip(j + k, 0, len(offs) - 1)
+    mean_grad = np.abs(prof[r, hi] - prof[r, lo]) / np.maximum(hi - lo, 1)
+    soft = ga[r, j] < _SHARP_RATIO * np.maximum(mean_grad, 1e-6)
+    if crisp_points:
+        return float(np.mean(soft)), pts[vis][~soft]
+    return float(np.mean(soft))
+
+
+_SHARP_STEP_RATIO = 1.8   # the same on the smoothed search image (rule "sharp" of _boundary)
+_MIN_SHARP_INLIERS = 0.4   # of the visible angles: the plate's edge may vanish in its shadow
+_MAX_SOFT = 0.3     # soft fraction of a border above which a shadow is looked for inside it
+
+
+def _sharp_steps(prof, step_px, half_px):
+    """(n, m) bool: where a profile's gradient is steep against its mean over +-half_px (an
+    edge's step), not a ramp as wide as that (a shadow's penumbra)."""
+    k = max(1, int(round(half_px / step_px)))
+    ga = np.abs(np.gradient(prof, axis=1))
+    pad = np.pad(prof, ((0, 0), (k, k)), mode="edge")
+    return ga > _SHARP_STEP_RATIO * np.abs(pad[:, 2 * k:] - pad[:, :-2 * k]) / (2 * k)
+
+
+def _outermost_peak(grad_abs, thresh, sharp=None):
     """Index of the first local maximum above ``thresh`` along each row (rows run from outside
-    inward), with its sub-sample offset; -1 where none."""
+    inward), with its sub-sample offset; -1 where none. With ``sharp``, only sharp ones."""
     g0, g1, g2 = grad_abs[:, :-2], grad_abs[:, 1:-1], grad_abs[:, 2:]
     peak = (g1 >= g0) & (g1 > g2) & (g1 > np.asarray(thresh).reshape(-1, 1))
+    if sharp is not None:
+        # Sharp peaks at least half as strong as the line's strongest sharp one (a shadow's
+        # ramp has small crisp wiggles of the table's texture).
+        sg = np.where(sharp[:, 1:-1], g1, 0.0)
+        # No fallback: on a shadow's side the plate may be as dark as the shadow, its edge unseen.
+        peak = peak & sharp[:, 1:-1] & (sg >= 0.5 * sg.max(axis=1, keepdims=True))
     has = peak.any(axis=1)
     j = np.argmax(peak, axis=1) + 1
     r = np.arange(len(j))
@@ -400,7 +455,7 @@ def _outermost_peak(grad_abs, thresh):
     return np.where(has, j, -1), np.clip(np.nan_to_num(sub), -0.5, 0.5)
 
 
-def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer"):
+def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer", sx=1.0):
     """The outer boundary of the region that ``e`` approximates (reduced image), or None.
 
     Along radial lines from s = 1 + reach down to 1 - reach (of e), the OUTERMOST gradient peak
@@ -408,6 +463,8 @@ def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer")
     sign: the plate ends where the table begins, so a bright band of sand piled against a
     clamped rim (whose inner edge is often the stronger step, of the same sign as the rim's)
     and a dark plate both end there. Refitted robustly and re-centred ``rounds`` times.
+    rule "sharp": the outermost SHARP peak where a line has one (inside a soft shadow; ``sx``
+    photo px per px of ``img``).
     Returns (ellipse, inlier fraction of the visible angles, sustained contrast, tau).
     """
     h, w = img.shape
@@ -420,8 +477,9 @@ def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer")
             return None
         ga = np.abs(np.gradient(prof, axis=1))
         thr = np.maximum(frac * ga.max(axis=1), 1.5)    # grey levels per half px
-        if rule == "outer":
-            j, sub = _outermost_peak(ga, thr)
+        if rule in ("outer", "sharp"):
+            sharp = _sharp_steps(prof, 0.5, max(3.0, _SHARP_HALF_PX / sx)) if rule == "sharp" else None
+            j, sub = _outermost_peak(ga, thr, sharp)
         else:       # the strongest step (a hard shadow beside the plate is outermost)
             j = np.clip(np.argmax(ga, axis=1), 1, ga.shape[1] - 2)
             r_ = np.arange(len(j))
@@ -523,6 +581,15 @@ def _region_borders(starts, img, rng, max_expand=6):
 
 
 _MAX_RING_ROUGHNESS = 2.5   # band / outside texture ratio above which a "ring" is a band of sand
+
+
+def _runs_along(e, pts) -> bool:
+    """The points lie on ellipse e or at a constant distance outside it (up to 15 % of its
+    size: a clamp ring's width)."""
+    d = ellipse_distance(e, pts)
+    med = float(np.median(d))
+    tol = max(1.5, 0.01 * e[3])
+    return -tol <= med <= 0.15 * e[3] and float(np.median(np.abs(d - med))) <= max(1.5, 0.02 * e[3])
 
 
 def _band_roughness(g, outer, inner, n=1440):
@@ -628,6 +695,22 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             for o in strong)]
         chosen = max(strong, key=lambda b: b[0][2] * b[0][3])
         best = chosen[0]
+        soft, crisp = _soft_fraction(small, best, sx, crisp_points=True)
+        details["border_soft_fraction"] = soft
+        if soft > _MAX_SOFT:
+            # A border soft on much of its length: the penumbra of the plate's shadow (all round
+            # for a diffuse light, on one side for a lamp). The plate's edge is the outermost
+            # sharp step inside it.
+            nb = _boundary(E.img, best, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
+            # Where the border is crisp (the lit side) it is the plate's edge, or a clamp ring's
+            # outer edge round it: the plate's border runs there or parallel inside it.
+            lit_ok = nb is not None and (len(crisp) < 9 or _runs_along(nb[0], crisp))
+            if (nb is not None and lit_ok and nb[1] >= (_MIN_SHARP_INLIERS if len(crisp) >= 9 else _MIN_BORDER_INLIERS)
+                    and nb[0][3] < best[3] and _soft_fraction(small, nb[0], sx) < min(_MAX_SOFT, soft)):
+                details["shadow_outer_px"] = _scale_ellipse(best, sx)
+                details["shadow"] = "soft border"
+                chosen = nb
+                best = nb[0]
         _, sg, cov, _ = _support(E, best, 1.5)
         pol = int(np.sign(np.sum(sg))) if len(sg) and abs(np.mean(sg)) >= 0.8 else 0
         mode = "outer"
@@ -644,6 +727,25 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             # A grainy band: sand piled against a clamped plate's rim, not a clamp ring.
             details["band_is_sand"] = True
             ring = None
+    if ring is not None and _soft_fraction(small, ring[0], sx) > 0.5:
+        # The band ends in a soft ramp: shading or wear on the plate, not the skin's edge.
+        details["band_end_soft"] = True
+        ring = None
+    if ring is not None and _soft_fraction(small, best, sx) > 0.5:
+        # A smooth band with a SOFT outer edge: the plate's shadow on the table (a clamp ring's
+        # edge is as crisp as the plate's). Its inner end is the plate's border, where a real
+        # clamp ring may begin: look for one inside it.
+        details["shadow_outer_px"] = _scale_ellipse(best, sx)
+        details["shadow"] = "soft band"
+        shadow, best = ring, ring[0]
+        ring = _ring_inner(E.img, best)
+        if ring is not None and _band_roughness(g, _scale_ellipse(best, sx), _scale_ellipse(
+                ring[0], sx)) > _MAX_RING_ROUGHNESS:
+            ring = None
+        if ring is None:
+            # The plate's edge: the first departure from the shadow's level, going inward.
+            tau, mode, pol = shadow[1], "first", 0
+            concentric = [c for c in concentric if c[0][2] < 0.97 * best[2]]
     if ring is not None:
         outer_small, outer_pol = best, pol
         best, tau, rd = ring
