@@ -384,3 +384,28 @@ def test_real_apriltag_photos(real_dir, name, min_found, max_median_px):
             errs.append(np.linalg.norm(c[:, None] - ref[k][None], axis=2).min(axis=1))
     assert len(errs) >= min_found
     assert np.median(errs) < max_median_px
+
+
+@pytest.mark.parametrize("clean_fraction,is_ring", [(0.5, False), (0.9, True)])
+def test_a_ring_ends_on_a_clean_circle(clean_fraction, is_ring):
+    """A clamp ring's band ends on its inner edge all round; a band of sand or wear on a plate
+    ends raggedly, here on a concentric circle over only half its angles: not a ring."""
+    from chladni_vision.rectify.rim import _ring_inner
+
+    rng = np.random.default_rng(7)
+    h = w = 600
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r = np.hypot(xx - 300, yy - 300)
+    th = np.arctan2(yy - 300, xx - 300)
+    # The band's inner end: 205 px on a clean share of the angles, ragged (160-240) elsewhere.
+    k = np.arange(180)
+    end = np.where((k % 10) < 10 * clean_fraction, 205.0, rng.uniform(160, 240, 180))
+    r_in = end[((th + np.pi) / (2 * np.pi) * 180).astype(int) % 180]
+    img = np.full((h, w), 90.0, np.float32)                  # table
+    img[r < 250] = 120.0                                     # inside the band
+    img[(r < 250) & (r >= r_in)] = 175.0                     # the band
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    found = _ring_inner(img, (300.0, 300.0, 250.0, 250.0, 0.0))
+    assert (found is not None) is is_ring
+    if is_ring:
+        assert abs(found[0][2] - 205.0) < 1.5 and abs(found[0][3] - 205.0) < 1.5

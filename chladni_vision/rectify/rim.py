@@ -343,6 +343,11 @@ def _row_medians(prof, mask):
     return np.where(k > 0, med, np.nan)
 
 
+#: A clamp ring's inner edge is a clean circle: its band ends on it at most angles (sand or wear
+#: on a plate ends a "band" raggedly, on half of them).
+_MIN_RING_INLIERS = 0.55
+
+
 def _ring_inner(img, outer, n=180):
     """The inner edge of a clamp ring bounded by ``outer`` (reduced image), or None.
 
@@ -370,7 +375,7 @@ def _ring_inner(img, outer, n=180):
     if fit is None:
         return None
     e, inl = fit
-    if inl.sum() < 0.5 * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
+    if inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
         return None
     # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
     # on a plate, whose level on both sides is the plate's).
