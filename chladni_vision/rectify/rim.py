@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import Camera
-from ._core import Rectification, apply_h, as_grey8, camera_for, failed, finish, undistort_px
+from ._core import (Rectification, apply_h, as_grey8, camera_for, distort_px, failed, finish, has_distortion,
+                    undistort_px)
 from .conic import circle_poses, ellipse_distance, ellipse_from_conic, fit_conic
 
 _MAX_SIDE = 640          # px: long side of the reduced image for the search
@@ -65,6 +66,10 @@ class RimFit:
     polarity: int = 0
     concentric: list = field(default_factory=list)
     details: dict = field(default_factory=dict)
+    #: the reduced (INTER_AREA) copy of the photo the search ran on, and its scale (photo px per
+    #: reduced px): the pose check by symmetry reads the pattern from it.
+    reduced: np.ndarray | None = field(default=None, repr=False)
+    reduced_scale: float = 1.0
 
     def __bool__(self) -> bool:
         return bool(self.ok)
@@ -338,6 +343,11 @@ def _row_medians(prof, mask):
     return np.where(k > 0, med, np.nan)
 
 
+#: A clamp ring's inner edge is a clean circle: its band ends on it at most angles (sand or wear
+#: on a plate ends a "band" raggedly, on half of them).
+_MIN_RING_INLIERS = 0.55
+
+
 def _ring_inner(img, outer, n=180):
     """The inner edge of a clamp ring bounded by ``outer`` (reduced image), or None.
 
@@ -365,7 +375,7 @@ def _ring_inner(img, outer, n=180):
     if fit is None:
         return None
     e, inl = fit
-    if inl.sum() < 0.5 * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
+    if inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
         return None
     # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
     # on a plate, whose level on both sides is the plate's).
@@ -380,11 +390,66 @@ def _ring_inner(img, outer, n=180):
                     "ring_inlier_fraction": float(inl.sum() / n)}
 
 
-def _outermost_peak(grad_abs, thresh):
+#: An edge is crisp when its peak gradient is this many times its mean gradient over
+#: +-_SHARP_HALF_PX (photo px) around the peak: a plate's or a clamp ring's edge (blur of a few
+#: px) against a shadow's penumbra (tens of px), whose ratio is ~1.
+_SHARP_RATIO = 1.8
+_SHARP_HALF_PX = 8.0
+
+
+def _soft_fraction(small, e, sx, n=90, crisp_points=False):
+    """Fraction of the visible angles where the edge across ellipse e is soft: its peak
+    gradient under _SHARP_RATIO x its mean gradient over +-_SHARP_HALF_PX (photo px) about the
+    peak. Read on the reduced image ``small`` (INTER_AREA only, so no blur is added; ``sx``
+    photo px per reduced px). A plate's or a clamp ring's edge: ~0; a shadow's penumbra all
+    round: ~1; the outline of a plate and its offset shadow: the shadow's side."""
+    h, w = small.shape
+    pts, nrm, _ = _ellipse_points(e, n)
+    half = max(3.0, _SHARP_HALF_PX / sx)
+    offs = np.arange(-2 * half, 2 * half + 0.25, 0.5)
+    P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
+    vis = np.all((P[..., 0] >= 0) & (P[..., 0] <= w - 1) & (P[..., 1] >= 0) & (P[..., 1] <= h - 1), axis=1)
+    if vis.sum() < 10:
+        return (0.0, pts[:0]) if crisp_points else 0.0
+    prof = _sample(small, P[vis])
+    ga = np.abs(np.gradient(prof, axis=1))
+    mid = np.abs(offs) <= half                        # the peak within the inner half of the window
+    j = np.argmax(np.where(mid[None, :], ga, -1.0), axis=1)
+    k = int(round(half / 0.5))
+    r = np.arange(len(j))
+    lo, hi = np.clip(j - k, 0, len(offs) - 1), np.clip(j + k, 0, len(offs) - 1)
+    mean_grad = np.abs(prof[r, hi] - prof[r, lo]) / np.maximum(hi - lo, 1)
+    soft = ga[r, j] < _SHARP_RATIO * np.maximum(mean_grad, 1e-6)
+    if crisp_points:
+        return float(np.mean(soft)), pts[vis][~soft]
+    return float(np.mean(soft))
+
+
+_SHARP_STEP_RATIO = 1.8   # the same on the smoothed search image (rule "sharp" of _boundary)
+_MIN_SHARP_INLIERS = 0.4   # of the visible angles: the plate's edge may vanish in its shadow
+_MAX_SOFT = 0.3     # soft fraction of a border above which a shadow is looked for inside it
+
+
+def _sharp_steps(prof, step_px, half_px):
+    """(n, m) bool: where a profile's gradient is steep against its mean over +-half_px (an
+    edge's step), not a ramp as wide as that (a shadow's penumbra)."""
+    k = max(1, int(round(half_px / step_px)))
+    ga = np.abs(np.gradient(prof, axis=1))
+    pad = np.pad(prof, ((0, 0), (k, k)), mode="edge")
+    return ga > _SHARP_STEP_RATIO * np.abs(pad[:, 2 * k:] - pad[:, :-2 * k]) / (2 * k)
+
+
+def _outermost_peak(grad_abs, thresh, sharp=None):
     """Index of the first local maximum above ``thresh`` along each row (rows run from outside
-    inward), with its sub-sample offset; -1 where none."""
+    inward), with its sub-sample offset; -1 where none. With ``sharp``, only sharp ones."""
     g0, g1, g2 = grad_abs[:, :-2], grad_abs[:, 1:-1], grad_abs[:, 2:]
     peak = (g1 >= g0) & (g1 > g2) & (g1 > np.asarray(thresh).reshape(-1, 1))
+    if sharp is not None:
+        # Sharp peaks at least half as strong as the line's strongest sharp one (a shadow's
+        # ramp has small crisp wiggles of the table's texture).
+        sg = np.where(sharp[:, 1:-1], g1, 0.0)
+        # No fallback: on a shadow's side the plate may be as dark as the shadow, its edge unseen.
+        peak = peak & sharp[:, 1:-1] & (sg >= 0.5 * sg.max(axis=1, keepdims=True))
     has = peak.any(axis=1)
     j = np.argmax(peak, axis=1) + 1
     r = np.arange(len(j))
@@ -395,7 +460,7 @@ def _outermost_peak(grad_abs, thresh):
     return np.where(has, j, -1), np.clip(np.nan_to_num(sub), -0.5, 0.5)
 
 
-def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer"):
+def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer", sx=1.0):
     """The outer boundary of the region that ``e`` approximates (reduced image), or None.
 
     Along radial lines from s = 1 + reach down to 1 - reach (of e), the OUTERMOST gradient peak
@@ -403,6 +468,8 @@ def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer")
     sign: the plate ends where the table begins, so a bright band of sand piled against a
     clamped rim (whose inner edge is often the stronger step, of the same sign as the rim's)
     and a dark plate both end there. Refitted robustly and re-centred ``rounds`` times.
+    rule "sharp": the outermost SHARP peak where a line has one (inside a soft shadow; ``sx``
+    photo px per px of ``img``).
     Returns (ellipse, inlier fraction of the visible angles, sustained contrast, tau).
     """
     h, w = img.shape
@@ -415,8 +482,9 @@ def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer")
             return None
         ga = np.abs(np.gradient(prof, axis=1))
         thr = np.maximum(frac * ga.max(axis=1), 1.5)    # grey levels per half px
-        if rule == "outer":
-            j, sub = _outermost_peak(ga, thr)
+        if rule in ("outer", "sharp"):
+            sharp = _sharp_steps(prof, 0.5, max(3.0, _SHARP_HALF_PX / sx)) if rule == "sharp" else None
+            j, sub = _outermost_peak(ga, thr, sharp)
         else:       # the strongest step (a hard shadow beside the plate is outermost)
             j = np.clip(np.argmax(ga, axis=1), 1, ga.shape[1] - 2)
             r_ = np.arange(len(j))
@@ -520,6 +588,15 @@ def _region_borders(starts, img, rng, max_expand=6):
 _MAX_RING_ROUGHNESS = 2.5   # band / outside texture ratio above which a "ring" is a band of sand
 
 
+def _runs_along(e, pts) -> bool:
+    """The points lie on ellipse e or at a constant distance outside it (up to 15 % of its
+    size: a clamp ring's width)."""
+    d = ellipse_distance(e, pts)
+    med = float(np.median(d))
+    tol = max(1.5, 0.01 * e[3])
+    return -tol <= med <= 0.15 * e[3] and float(np.median(np.abs(d - med))) <= max(1.5, 0.02 * e[3])
+
+
 def _band_roughness(g, outer, inner, n=1440):
     """How grainy the band between two concentric ellipses is (full-resolution photo), relative
     to what lies just outside it: the robust spread of differences between neighbouring samples
@@ -612,7 +689,8 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             why = ("no elliptic edge was found" if top is None else
                    f"the best elliptic border fits {100 * top[1]:.0f} % of its perimeter"
                    + ("" if top[2] >= _MIN_SUSTAINED else " and is a line, not the border of a region"))
-            return RimFit(False, f"not circular: no circular plate rim found ({why})", details=details)
+            return RimFit(False, f"not circular: no circular plate rim found ({why})", details=details,
+                          reduced=small, reduced_scale=sx)
         best_fit = max(b[1] for b in credible)
         strong = [b for b in credible if b[1] >= 0.75 * best_fit]
         # A weaker border concentric with a strong one and enclosing it is the plate around its
@@ -622,6 +700,22 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             for o in strong)]
         chosen = max(strong, key=lambda b: b[0][2] * b[0][3])
         best = chosen[0]
+        soft, crisp = _soft_fraction(small, best, sx, crisp_points=True)
+        details["border_soft_fraction"] = soft
+        if soft > _MAX_SOFT:
+            # A border soft on much of its length: the penumbra of the plate's shadow (all round
+            # for a diffuse light, on one side for a lamp). The plate's edge is the outermost
+            # sharp step inside it.
+            nb = _boundary(E.img, best, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
+            # Where the border is crisp (the lit side) it is the plate's edge, or a clamp ring's
+            # outer edge round it: the plate's border runs there or parallel inside it.
+            lit_ok = nb is not None and (len(crisp) < 9 or _runs_along(nb[0], crisp))
+            if (nb is not None and lit_ok and nb[1] >= (_MIN_SHARP_INLIERS if len(crisp) >= 9 else _MIN_BORDER_INLIERS)
+                    and nb[0][3] < best[3] and _soft_fraction(small, nb[0], sx) < min(_MAX_SOFT, soft)):
+                details["shadow_outer_px"] = _scale_ellipse(best, sx)
+                details["shadow"] = "soft border"
+                chosen = nb
+                best = nb[0]
         _, sg, cov, _ = _support(E, best, 1.5)
         pol = int(np.sign(np.sum(sg))) if len(sg) and abs(np.mean(sg)) >= 0.8 else 0
         mode = "outer"
@@ -638,6 +732,25 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             # A grainy band: sand piled against a clamped plate's rim, not a clamp ring.
             details["band_is_sand"] = True
             ring = None
+    if ring is not None and _soft_fraction(small, ring[0], sx) > 0.5:
+        # The band ends in a soft ramp: shading or wear on the plate, not the skin's edge.
+        details["band_end_soft"] = True
+        ring = None
+    if ring is not None and _soft_fraction(small, best, sx) > 0.5:
+        # A smooth band with a SOFT outer edge: the plate's shadow on the table (a clamp ring's
+        # edge is as crisp as the plate's). Its inner end is the plate's border, where a real
+        # clamp ring may begin: look for one inside it.
+        details["shadow_outer_px"] = _scale_ellipse(best, sx)
+        details["shadow"] = "soft band"
+        shadow, best = ring, ring[0]
+        ring = _ring_inner(E.img, best)
+        if ring is not None and _band_roughness(g, _scale_ellipse(best, sx), _scale_ellipse(
+                ring[0], sx)) > _MAX_RING_ROUGHNESS:
+            ring = None
+        if ring is None:
+            # The plate's edge: the first departure from the shadow's level, going inward.
+            tau, mode, pol = shadow[1], "first", 0
+            concentric = [c for c in concentric if c[0][2] < 0.97 * best[2]]
     if ring is not None:
         outer_small, outer_pol = best, pol
         best, tau, rd = ring
@@ -661,7 +774,8 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             conc.append((of[0], "ring-outer", of[3]))
     for ce, kind in concentric:
         conc.append((_scale_ellipse(ce, sx), kind, None))
-    return RimFit(True, None, e_fit, pts, inl, resid, float(cov), int(pol), conc, details)
+    return RimFit(True, None, e_fit, pts, inl, resid, float(cov), int(pol), conc, details,
+                  reduced=small, reduced_scale=sx)
 
 
 def _ransac_conics(q, tol, rng, iters):
@@ -891,6 +1005,87 @@ def _pose_for(C, K, others, pp_rule=True):
     return sols[k]
 
 
+#: Top-view radius (px) at which the pattern's point symmetry is read; and the margins of the
+#: decision (normalised correlations): the two views' evidence summed, and how far one view may
+#: contradict it.
+_SYM_R = 128
+_SYM_MIN_VOTE = 0.05
+_SYM_MAX_CONTRA = 0.02
+
+
+def _symmetry_votes(rim: RimFit, cam, sols, size):
+    """Which of the conic's two poses puts the plate centre where the sand pattern's centre is.
+
+    Every single mode's nodal set on a circular plate (cos(m theta) f(r): the lines, the
+    circles, a centre bolt, mounds of light powder) is unchanged by a half turn about the
+    plate's centre, and in a top view that centre is the origin only for the right pose (the
+    other pose maps the true centre elsewhere, by its ``alternative_center_shift``). In each
+    pose's top view (read from the reduced photo, high-passed, rim excluded) the correlation of
+    the view with its half turn is compared at the two candidate centres: z_k = (that view's
+    correlation at candidate 0) - (at candidate 1). Returns (z0, z1), positive favouring pose
+    0, or None when there is no reduced image.
+    """
+    import cv2
+
+    small = rim.reduced
+    if small is None or len(sols) != 2:
+        return None
+    w, h = size
+    sx, sy = w / small.shape[1], h / small.shape[0]
+    R = _SYM_R
+    u = (np.arange(2 * R + 1, dtype=np.float64) - R) / R
+    X, Y = np.meshgrid(u, u)
+    r = np.hypot(X, Y)
+    win = np.clip((0.88 - r) / 0.15, 0.0, 1.0) ** 2        # inside the rim (and sand piled on it)
+    grid = np.column_stack((X.ravel(), Y.ravel()))
+    nc = 2 * R // 8 + 1
+    uc = u[::8]
+    coarse = np.column_stack([v.ravel() for v in np.meshgrid(uc, uc)])
+    fine = np.broadcast_to(np.arange(2 * R + 1, dtype=np.float32)[None, :] / 8.0, X.shape).copy()
+    img = small.astype(np.float32)
+    centres = [apply_h(np.linalg.inv(s_["H_circle_from_img"]), [[0.0, 0.0]])[0] for s_ in sols]
+    z = []
+    for k, s_ in enumerate(sols):
+        H = s_["H_circle_from_img"]
+        q = apply_h(np.linalg.inv(H), grid)
+        if has_distortion(cam):
+            # The lens's displacement is smooth: exact on an 8 px grid, bilinear between.
+            cq = apply_h(np.linalg.inv(H), coarse)
+            dq = (distort_px(cq, cam) - cq).reshape(nc, nc, 2).astype(np.float32)
+            q = q + cv2.remap(dq, fine, fine.T.copy(), cv2.INTER_LINEAR).reshape(-1, 2)
+        mx = ((q[:, 0] + 0.5) / sx - 0.5).reshape(X.shape).astype(np.float32)
+        my = ((q[:, 1] + 0.5) / sy - 0.5).reshape(X.shape).astype(np.float32)
+        T = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        hp = T - cv2.GaussianBlur(T, (0, 0), 0.08 * R)      # the lines, not the light's gradient
+        a = hp * win
+        a -= (a.sum() / win.sum()) * win
+        e = float((a * a).sum())
+        if not e > 0:
+            return None
+        # Correlation of a with its half turn about a point c, sum_x a(x) a(2c - x): largest at
+        # the pattern's centre. Read at this view's origin and at the other pose's centre.
+        p_other = apply_h(H, [centres[1 - k]])[0]           # the other pose's centre, this view
+        idx = np.arange(2 * R + 1, dtype=np.float32)
+        rx = np.broadcast_to((2 * R + 2 * R * p_other[0]) - idx[None, :], a.shape)
+        ry = np.broadcast_to((2 * R + 2 * R * p_other[1]) - idx[:, None], a.shape)
+        turned = cv2.remap(a, np.ascontiguousarray(rx, np.float32), np.ascontiguousarray(ry, np.float32),
+                           cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        at_other = float((a * turned).sum()) / e
+        at_own = float((a * a[::-1, ::-1]).sum()) / e
+        z.append(at_own - at_other if k == 0 else at_other - at_own)
+    return float(z[0]), float(z[1])
+
+
+def _symmetry_choice(z):
+    """The pose index the symmetry votes decide (None: undecided)."""
+    if z is None:
+        return None
+    tot = z[0] + z[1]
+    if abs(tot) < _SYM_MIN_VOTE or min(z[0] * np.sign(tot), z[1] * np.sign(tot)) < -_SYM_MAX_CONTRA:
+        return None
+    return 0 if tot > 0 else 1
+
+
 def _affine_h(ellipse_u) -> np.ndarray:
     """Undistorted px -> circle frame (radii): the affine map of the rim's ellipse onto the unit
     circle (x along the ellipse's major axis). Exact only for a fronto-parallel plate."""
@@ -971,11 +1166,20 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
             details["pose_misfit"] = [float(m) for m in mis]
             ambiguous = not (min(mis) < 0.5 * max(mis))
         else:
-            pp = np.array([[K[0, 2], K[1, 2]]])
-            hits = [float(np.hypot(*apply_h(s["H_circle_from_img"], pp)[0])) for s in sols]
-            k = int(np.argmin(hits))
-            details["pose_choice"] = "optical axis nearest the plate centre"
-            ambiguous = True
+            z = _symmetry_votes(rim, cam, sols, (w, h))
+            k_sym = _symmetry_choice(z)
+            if z is not None:
+                details["pose_symmetry"] = [round(v, 4) for v in z]
+            if k_sym is not None:
+                k = k_sym
+                details["pose_choice"] = "point symmetry of the pattern"
+                ambiguous = False
+            else:
+                pp = np.array([[K[0, 2], K[1, 2]]])
+                hits = [float(np.hypot(*apply_h(s["H_circle_from_img"], pp)[0])) for s in sols]
+                k = int(np.argmin(hits))
+                details["pose_choice"] = "optical axis nearest the plate centre"
+                ambiguous = True
         other, sol = sols[1 - k], sols[k]
         # How different the rejected solution is: where it puts the plate centre, in this frame.
         c_alt = apply_h(np.linalg.inv(other["H_circle_from_img"]), [[0.0, 0.0]])
