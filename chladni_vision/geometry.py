@@ -351,6 +351,10 @@ LONE_COMB_RATIO = (0.60, 0.74)
 LONE_COMB2_RATIO = (0.90, 1.0)
 
 
+#: Doubt from which the lone diameter's rival m is reported instead (see measure()).
+LONE_SWITCH_DOUBT = 0.8
+
+
 def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=()) -> dict:
     """Doubt in [0, 1] that a single traced diameter really means m = 1.
 
@@ -952,23 +956,26 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
                          min_quadrant_coverage=min_quadrant_coverage,
                          min_sand_probability=min_sand_probability, centre_search=False)
             s2 = max((v for k, v in g2.m_scores.items() if k >= 2), default=0.0)
-            if g2 and g2.m >= 2 and s2 >= max(best_score, M_MIN_SCORE) + CENTRE_SEARCH_GAIN:
+            switched = (g2.details.get("lone_diameter") or {}).get("switched", False)
+            if g2 and g2.m >= 2 and not switched and \
+                    s2 >= max(best_score, M_MIN_SCORE) + CENTRE_SEARCH_GAIN:
                 g2.details["pattern_centre_offset_over_a"] = (float(dx), float(dy))
                 return g2
 
     # 3. diameters, refined line by line (lines merge near the centre: start where they part)
-    diameters = []
-    phi = None
-    if m > 0:
-        r_d = max(r_lo, 2.0 * width * m / np.pi)
-        diameters = find_diameters(pol_sat, m, first_angles[m],
-                                   r_range_over_a=(r_d, min(0.96, r_out)),
-                                   exclude=circle_band, rng=rng, width_over_a=width)
-        ang = np.array([d.angle_deg for d in diameters])
+    def trace(mm):
+        if mm <= 0:
+            return [], None
+        r_d = max(r_lo, 2.0 * width * mm / np.pi)
+        ds = find_diameters(pol_sat, mm, first_angles[mm], r_range_over_a=(r_d, min(0.96, r_out)),
+                            exclude=circle_band, rng=rng, width_over_a=width)
+        ang = np.array([d.angle_deg for d in ds])
         # orientation: the circular mean of the lines on the m-fold circle, minus 90/m
-        z = np.exp(1j * np.deg2rad(ang) * 2 * m).mean()
-        line0 = np.rad2deg(np.angle(z)) / (2 * m)
-        phi = float(np.mod(line0 - 90.0 / m, 180.0 / m))
+        z = np.exp(1j * np.deg2rad(ang) * 2 * mm).mean()
+        line0 = np.rad2deg(np.angle(z)) / (2 * mm)
+        return ds, float(np.mod(line0 - 90.0 / mm, 180.0 / mm))
+
+    diameters, phi = trace(m)
 
     # 4. circles on the profile with the diameters left out
     excl = line_exclusion(pol, [d.angle_deg for d in diameters], 1.2 * width) if diameters else None
@@ -1031,6 +1038,12 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
                 m_post = _softmax_scores(m_scores)
                 details["m_posterior"] = m_post
         details["lone_diameter"] = lone
+        # Near-certain doubt (on the renders never reached by a true m = 1): the rival's count
+        # is reported (a streak through an m = 0 pattern, one traced line of a faint k-comb).
+        if lone["doubt"] >= LONE_SWITCH_DOUBT and lone["rival_m"] is not None:
+            m = int(lone["rival_m"])
+            diameters, phi = trace(m)
+            lone["switched"] = True
     # A ring just beyond a line width from the centre (or the bolt): a single line through the
     # centre covers few of its angles, a blob all of them.
     c0 = r_in + max(0.02, width)

@@ -77,6 +77,22 @@ def test_a_partial_line_weaker_than_the_rings_is_in_doubt():
     assert lone_diameter_doubt(scores, strong, [0.35, 0.4])["doubt"] == 0.0
 
 
+def test_a_partial_line_through_an_m0_pattern_is_reported_as_m0():
+    # A ragged half-length band through the centre of a (0,3) pattern, fainter than its rings:
+    # the lone diameter is in near-certain doubt and its rival (m = 0) is reported.
+    import cv2
+
+    img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=5)
+    a = np.deg2rad(30.0)
+    end = lambda f: (int(c[0] + f * R * np.cos(a)), int(c[1] + f * R * np.sin(a)))
+    cv2.line(img, end(-0.9), end(0.1), 130, 3)
+    g = measure(segment(img, c, R), c, R)
+    lone = g.details["lone_diameter"]
+    assert lone["doubt"] >= 0.8 and lone["rival_m"] == 0 and lone["switched"]
+    assert g.m == 0 and g.diameters == [] and g.phi_deg is None
+    assert len(g.circles) == len(truth["circles"])
+
+
 def test_diameter_scores_on_noise_pick_nothing():
     rng = np.random.default_rng(1)
     scores, *_ = diameter_scores(rng.normal(0, 1, (4, 720)))
@@ -241,7 +257,8 @@ def test_diameters_found_about_a_misplaced_centre(model, m, n):
                                      center_offset_px=tuple(off * 168.0))
     c_nom = (199.5, 199.5)
     sand = segment(img, c_nom, R)
-    assert measure(sand, c_nom, R, centre_search=False).m != m      # the lines are not radial
+    g0 = measure(sand, c_nom, R, centre_search=False)              # the lines are not radial:
+    assert g0.m != m or g0.details["lone_diameter"]["switched"]     # the comb alone misses m
     g = measure(sand, c_nom, R)
     assert g.m == m
     assert np.hypot(*(np.array(g.details["pattern_centre_offset_over_a"]) - off)) < 0.015
