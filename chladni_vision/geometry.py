@@ -1038,10 +1038,11 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
                 m_post = _softmax_scores(m_scores)
                 details["m_posterior"] = m_post
         details["lone_diameter"] = lone
-        # Near-certain doubt (on the renders never reached by a true m = 1): the rival's count
-        # is reported (a streak through an m = 0 pattern, one traced line of a faint k-comb).
-        if lone["doubt"] >= LONE_SWITCH_DOUBT and lone["rival_m"] is not None:
-            m = int(lone["rival_m"])
+        # Near-certain doubt that the line is a diameter at all (a partial streak weaker than the
+        # rings; on the renders never a true m = 1): m = 0 is reported. (A k-comb rival is left
+        # to identify: switched to it, 1 of 4 renders came right and one right answer was lost.)
+        if lone["doubt"] >= LONE_SWITCH_DOUBT and lone["rival_m"] == 0:
+            m = 0
             diameters, phi = trace(m)
             lone["switched"] = True
     # A ring just beyond a line width from the centre (or the bolt): a single line through the
