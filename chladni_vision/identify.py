@@ -61,9 +61,10 @@ RING_HIT, RING_FALSE = 0.92, 0.04
 #: PATTERN_WEIGHT * score. On 240 renders weights 10-40 did not raise the exact rate (the wrong
 #: answers come from evidence maps in which the true mode scores no better), so by default the
 #: check only enters the confidence (PATTERN_LO / PATTERN_HI / PATTERN_FLOOR).
-#: Confidence factor of the pattern check: clip((score - LO) / (HI - LO), FLOOR, 1); measured
-#: scores: right answers median 0.63 (5 % below 0.2), wrong ones median 0.23, superpositions 0.40.
-PATTERN_LO, PATTERN_HI, PATTERN_FLOOR = 0.2, 0.6, 0.4
+#: Confidence factor of the pattern check: clip((score - LO) / (HI - LO), FLOOR, 1). Exact rate per
+#: score on the quick benchmark's renders: >= 0.45 0.89-1.0, 0.3-0.4 0.6, 0.2-0.3 0.3, < 0.2 0.12
+#: (held-out renders alike): full confidence from 0.45, down to a tenth below 0.18.
+PATTERN_LO, PATTERN_HI, PATTERN_FLOOR = 0.15, 0.45, 0.1
 #: Below this the pattern matches no single mode at all: not_a_single_mode.
 PATTERN_MIN = 0.05
 #: The reported m scoring this much below the best m (the radii overrode the diameters):

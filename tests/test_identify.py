@@ -291,10 +291,15 @@ def test_pattern_check_lowers_confidence_and_flags_no_match():
     rng = np.random.default_rng(4)
     _, meas = _measure("free-plate", 3, 2, rng)
     good = identify(meas, verifier=lambda hyps: [(0.7, 10.0)] * len(hyps))
+    fair = identify(meas, verifier=lambda hyps: [(0.5, 10.0)] * len(hyps))
     poor = identify(meas, verifier=lambda hyps: [(0.25, 10.0)] * len(hyps))
+    bad = identify(meas, verifier=lambda hyps: [(0.12, 10.0)] * len(hyps))
     none = identify(meas, verifier=lambda hyps: [(0.0, None)] * len(hyps))
     assert good and good.pattern_score == pytest.approx(0.7) and good.confidence > 0.85
+    # on renders, answers whose pattern scores >= 0.45 were right 9 times in 10, below 0.2 once
+    assert fair.confidence == pytest.approx(good.confidence)
     assert poor and poor.confidence < 0.5 * good.confidence
+    assert bad and bad.confidence < 0.15 * good.confidence
     assert not none and none.status == "not_a_single_mode" and "nodal pattern" in none.reason
 
 
