@@ -588,6 +588,26 @@ def _region_borders(starts, img, rng, max_expand=6):
 _MAX_RING_ROUGHNESS = 2.5   # band / outside texture ratio above which a "ring" is a band of sand
 
 
+def _inside_shadow(img, small, e, sx, seed):
+    """(soft fraction of border e, the plate's border inside it or None).
+
+    A border soft on > _MAX_SOFT of its angles is the penumbra of the plate's shadow (all round
+    for a diffuse light, on one side for a lamp): the plate's edge is the outermost sharp step
+    inside it (``_boundary`` rule "sharp", reach 0.2). Taken when smaller, itself crisp, on
+    >= _MIN_SHARP_INLIERS of the angles (>= _MIN_BORDER_INLIERS without a crisp side) and running
+    along e's crisp (lit) side, where e is the plate's edge or a clamp ring's outer edge round it.
+    """
+    soft, crisp = _soft_fraction(small, e, sx, crisp_points=True)
+    if soft <= _MAX_SOFT:
+        return soft, None
+    nb = _boundary(img, e, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
+    lit = len(crisp) >= 9
+    if (nb is None or nb[1] < (_MIN_SHARP_INLIERS if lit else _MIN_BORDER_INLIERS) or nb[0][3] >= e[3]
+            or (lit and not _runs_along(nb[0], crisp)) or _soft_fraction(small, nb[0], sx) >= min(_MAX_SOFT, soft)):
+        return soft, None
+    return soft, nb
+
+
 def _runs_along(e, pts) -> bool:
     """The points lie on ellipse e or at a constant distance outside it (up to 15 % of its
     size: a clamp ring's width)."""
@@ -700,22 +720,13 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             for o in strong)]
         chosen = max(strong, key=lambda b: b[0][2] * b[0][3])
         best = chosen[0]
-        soft, crisp = _soft_fraction(small, best, sx, crisp_points=True)
+        soft, nb = _inside_shadow(E.img, small, best, sx, seed)
         details["border_soft_fraction"] = soft
-        if soft > _MAX_SOFT:
-            # A border soft on much of its length: the penumbra of the plate's shadow (all round
-            # for a diffuse light, on one side for a lamp). The plate's edge is the outermost
-            # sharp step inside it.
-            nb = _boundary(E.img, best, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
-            # Where the border is crisp (the lit side) it is the plate's edge, or a clamp ring's
-            # outer edge round it: the plate's border runs there or parallel inside it.
-            lit_ok = nb is not None and (len(crisp) < 9 or _runs_along(nb[0], crisp))
-            if (nb is not None and lit_ok and nb[1] >= (_MIN_SHARP_INLIERS if len(crisp) >= 9 else _MIN_BORDER_INLIERS)
-                    and nb[0][3] < best[3] and _soft_fraction(small, nb[0], sx) < min(_MAX_SOFT, soft)):
-                details["shadow_outer_px"] = _scale_ellipse(best, sx)
-                details["shadow"] = "soft border"
-                chosen = nb
-                best = nb[0]
+        if nb is not None:
+            details["shadow_outer_px"] = _scale_ellipse(best, sx)
+            details["shadow"] = "soft border"
+            chosen = nb
+            best = nb[0]
         _, sg, cov, _ = _support(E, best, 1.5)
         pol = int(np.sign(np.sum(sg))) if len(sg) and abs(np.mean(sg)) >= 0.8 else 0
         mode = "outer"
