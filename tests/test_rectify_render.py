@@ -264,3 +264,19 @@ def test_rim_is_the_plates_edge_not_its_shadows(plate, hard, light_deg):
     assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.5      # px (27-79 px before)
     c_err, r_err = _errors(r, rect)
     assert c_err < 1.0 and abs(r_err) < 0.5
+
+
+@pytest.mark.parametrize("tilt,seed,frontal", [(2.0, 3, False), (0.0, 4, True)])
+def test_near_frontal_tilt_is_kept_when_the_rim_resolves_it(tilt, seed, frontal):
+    """A 2 deg tilt flattens a 340 px rim by 0.2 px: above the edge's assumed 0.25 px systematic
+    error only just, yet taken as frontal it cost 5 px of centre (close camera); tilt 0 stays
+    frontal."""
+    cam = synthetic.default_camera((1200, 900))
+    sc = synthetic.Scene(model="free-plate", m=3, n=1, camera=cam, rig=None,
+                         pose=synthetic.Pose(tilt_deg=tilt, tilt_azimuth_deg=35, roll_deg=7, fill=0.9))
+    r = synthetic.render(sc, seed=seed)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and bool(rect.details.get("frontal")) is frontal
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.0      # px (5.0 before)
+    assert abs(rect.details["tilt_deg"] - tilt) < 0.5

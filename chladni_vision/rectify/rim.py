@@ -1000,6 +1000,13 @@ def _h_with_normal(n, K, pts_u):
     return H / H[2, 2]
 
 
+#: Systematic error of a rim edge (light, bevels, sand; px): a tilt that flattens the rim's image
+#: by less than this is taken as frontal. 0.5 px took tilts of 1-2.5 deg as frontal, 2.5-5.4 px
+#: of centre with a close camera (bench rim sets); at 0.25 px the views at tilt < 0.3 deg kept
+#: their 0.2-0.6 px.
+_EDGE_SYSTEMATIC_PX = 0.25
+
+
 #: Focal lengths of real phones and compacts span about 0.8-1.2 x the long side (wider for some
 #: ultra-wide and tele modules): the range an assumed focal length is uncertain by.
 _FOCAL_RANGE = (0.8, 1.2)
@@ -1213,10 +1220,10 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
             H_circle = _h_with_normal(nrm / np.linalg.norm(nrm), K, pts_u)
             details["tilt_from_ring_outer_deg"] = math.degrees(math.acos(min(1.0, n_out[2])))
     # Near-frontal views: a tilt theta flattens the rim's image by ~theta^2 / 2, so tilts below
-    # sqrt(2 * 0.5 px / b) are within the edge's systematic error (light, bevels, sand: 0.1-0.5 px) and
+    # sqrt(2 * _EDGE_SYSTEMATIC_PX / b) are within the edge's systematic error and
     # a noisy tilt would move the centre by ~R (R / D) theta. Such a view is taken as frontal.
     b_px = float(rim.ellipse[3])
-    tilt_noise = math.degrees(math.sqrt(2 * 0.5 / max(b_px, 1.0)))
+    tilt_noise = math.degrees(math.sqrt(2 * _EDGE_SYSTEMATIC_PX / max(b_px, 1.0)))
     details["tilt_noise_deg"] = tilt_noise
     # The centre's sensitivity to that noise: how far a frontal plane would put it, scaled to
     # the noise (all of it for a view taken as frontal).
