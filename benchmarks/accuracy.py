@@ -456,8 +456,9 @@ def plot_conditions(single, path: Path) -> None:
                 ci = C.wilson_interval(k, len(s))
                 xs.append(math.sqrt(a * b) if logx else 0.5 * (a + b))
                 ys.append(100 * k / len(s))
-                lo.append(100 * (k / len(s) - ci[0]))
-                hi.append(100 * (ci[1] - k / len(s)))
+                # max(0, .): at k = 0 or k = n the interval's end equals the rate up to rounding
+                lo.append(max(0.0, 100 * (k / len(s) - ci[0])))
+                hi.append(max(0.0, 100 * (ci[1] - k / len(s))))
             if xs:
                 ax.errorbar(xs, ys, yerr=[lo, hi], fmt=style, ms=4, capsize=2, label=name, lw=1)
         if logx:
