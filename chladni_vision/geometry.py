@@ -852,7 +852,7 @@ def pattern_centre_offset(evidence, center_px, radius_px, width_over_a, *,
     small = cv2.resize(np.asarray(evidence, np.float32), None, fx=k, fy=k,
                        interpolation=cv2.INTER_AREA)
     c0 = np.array([(center_px[0] + 0.5) * k - 0.5, (center_px[1] + 0.5) * k - 0.5])
-    n_t = 360
+    n_t = 180                                                       # 2 deg: a search
     edges = np.linspace(0.12, 0.95, 5)
     j = np.linspace(0.12, 0.95, 48, endpoint=False) + 0.83 / 96     # 2 px rings of 100 px
     bins = [(j >= a) & (j < b) for a, b in zip(edges[:-1], edges[1:])]
@@ -890,6 +890,8 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     center_px / radius_px: plate centre and rim radius in the top view's px (those given to
     segment). Returns a NodalGeometry, falsy with a reason when there is no sand or no pattern.
     """
+    import cv2
+
     rng = np.random.default_rng(0) if rng is None else rng
     if not sand:
         return NodalGeometry(ok=False, reason=sand.reason or "no sand", particles=sand.particles)
@@ -989,7 +991,10 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
 
-    lines_pol = polar_warp(lines.astype(np.float32), center_px, R, valid=sand.plate_mask).values
+    # (uint8 nearest: a quarter of polar_warp's cost; only its mean over a ridge is used)
+    lines_pol = cv2.warpPolar(lines.astype(np.uint8), pol.values.shape[::-1],
+                              (float(center_px[0]), float(center_px[1])), R,
+                              cv2.WARP_POLAR_LINEAR | cv2.INTER_NEAREST | cv2.WARP_FILL_OUTLIERS)
     circles, rim_band, faint, centre_edge = [], [], [], []
     for i, (rc, hgt, hw) in enumerate(cand):
         gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]
