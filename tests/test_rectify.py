@@ -409,3 +409,26 @@ def test_a_ring_ends_on_a_clean_circle(clean_fraction, is_ring):
     assert (found is not None) is is_ring
     if is_ring:
         assert abs(found[0][2] - 205.0) < 1.5 and abs(found[0][3] - 205.0) < 1.5
+
+
+def test_the_plate_not_the_cleanest_circle_on_the_table():
+    """A lid on the table is a perfect circle; the plate's edge, broken by sand heaped across
+    it on 40 % of its perimeter, fits only ~65 % of its angles. The plate (13x the lid's area)
+    is the rim."""
+    from chladni_vision.rectify import find_rim
+
+    rng = np.random.default_rng(0)
+    img = np.full((900, 1200), 120, np.uint8)
+    cv2.circle(img, (560, 450), 330, 50, -1, lineType=cv2.LINE_AA)
+    for t in rng.uniform(0, 2 * np.pi, 260):
+        if (t % (2 * np.pi / 5)) < 0.6 * 2 * np.pi / 5:
+            continue
+        r = 330 + rng.normal(0, 10)
+        cv2.circle(img, (int(560 + r * np.cos(t)), int(450 + r * np.sin(t))), int(rng.uniform(4, 12)),
+                   int(rng.uniform(170, 230)), -1)
+    cv2.circle(img, (1080, 130), 90, 215, -1, lineType=cv2.LINE_AA)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    fit = find_rim(img)
+    assert fit and fit.details["border_fit"] < 0.75
+    xc, yc, a, b, _ = fit.ellipse
+    assert math.hypot(xc - 560, yc - 450) < 1.0 and abs(a - 330) < 1.5 and abs(b - 330) < 1.5

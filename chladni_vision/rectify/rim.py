@@ -539,6 +539,7 @@ def _border_stats(img, e, n=180):
 
 _MIN_BORDER_INLIERS = 0.5   # fraction of the visible angles on the fitted border (reduced image)
 _MIN_SUSTAINED = 0.6        # fraction of the angles where the inside differs from the outside
+_MIN_BIG_FIT = 0.6          # border fit of a border much larger than the best-fitting one to compete
 
 
 def _region_borders(starts, img, rng, max_expand=6):
@@ -713,6 +714,11 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
                           reduced=small, reduced_scale=sx)
         best_fit = max(b[1] for b in credible)
         strong = [b for b in credible if b[1] >= 0.75 * best_fit]
+        # Small clutter (a lid, a tape roll) gives the cleanest circles in a photo; the plate, its
+        # edge broken by sand, is the big one: a fair border of >= 4x the area joins.
+        top_area = max(b[0][2] * b[0][3] for b in credible if b[1] == best_fit)
+        strong += [b for b in credible if b[1] < 0.75 * best_fit and b[1] >= _MIN_BIG_FIT
+                   and b[0][2] * b[0][3] >= 4.0 * top_area]
         # A weaker border concentric with a strong one and enclosing it is the plate around its
         # nodal circles (a rim broken by sand piled on it), not clutter.
         strong += [b for b in credible if b[1] < 0.75 * best_fit and any(
