@@ -427,7 +427,7 @@ def _soft_fraction(small, e, sx, n=90, crisp_points=False):
 
 _SHARP_STEP_RATIO = 1.8   # the same on the smoothed search image (rule "sharp" of _boundary)
 _MIN_SHARP_INLIERS = 0.4   # of the visible angles: the plate's edge may vanish in its shadow
-_MAX_SOFT = 0.3     # soft fraction of a border above which a shadow is looked for inside it
+_MAX_SOFT = 0.35    # soft fraction of a border above which a shadow is looked for inside it
 
 
 def _sharp_steps(prof, step_px, half_px):
