@@ -1,6 +1,7 @@
 """Accuracy of ``chladni_vision.analyse`` on rendered photos with ground truth (issue 6).
 
     python benchmarks/accuracy.py --quick          # ~200 photos of 2.4 MP, a few minutes on 2 cores
+    python benchmarks/accuracy.py --heldout        # the same groups, other seeds: confirms what --quick tuned
     python benchmarks/accuracy.py --full           # ~1100 photos, mostly 12 MP: one to two hours
     python benchmarks/accuracy.py --recipe synthetic/bench_hard.toml --out /tmp/hard
 
@@ -54,6 +55,10 @@ SUITES = {
              ("bench_rim", {"count": 120, "image_size": [4000, 3000]}),
              ("bench_bolted", {"count": 80, "image_size": [4000, 3000]}),
              ("bench_superpos", {"count": 48, "image_size": [4000, 3000]})],
+    # The quick suite's groups drawn again with other seeds: tune on quick, confirm here.
+    "heldout": [("bench_easy", {"seed": 962, "count": 40}), ("bench_hard", {"seed": 963, "count": 40}),
+                ("bench_rim", {"seed": 964, "count": 40}), ("bench_bolted", {"seed": 965, "count": 40}),
+                ("bench_superpos", {"seed": 966, "count": 16})],
     "tiny": [(r, {"limit": 1, "image_size": [640, 480]}) for r in
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
@@ -594,6 +599,8 @@ def main(argv=None) -> int:
                       help="the quick suite (default): ~200 photos of 2.4 MP")
     size.add_argument("--full", dest="suite", action="store_const", const="full",
                       help="the full suite: synthetic/full.toml and larger groups, mostly 12 MP")
+    size.add_argument("--heldout", dest="suite", action="store_const", const="heldout",
+                      help="the quick suite's groups with other seeds (~180 photos): confirm what quick tuned")
     size.add_argument("--tiny", dest="suite", action="store_const", const="tiny",
                       help="4 small photos: a smoke test of the benchmark itself")
     size.add_argument("--recipe", action="append", metavar="TOML", help="instead: these recipe files")

@@ -48,12 +48,21 @@ def _label_ok(res, model, m, n):
     return False
 
 
-def _check_geometry(res, truth, rend, *, radius_tol=0.01, angle_tol=2.0, centre_tol_px=3.0):
+def _check_geometry(res, truth, rend, *, radius_tol=0.01, angle_tol=2.0, centre_tol_px=3.0,
+                    absolute_angles=True):
+    """absolute_angles=False: the rim alone fixes no orientation of the plate frame, so the
+    diameters are compared after the best common rotation (their spacing is still checked)."""
     assert res.nodal_diameters == truth["m"]
     assert res.nodal_circles == truth["nodal_circles"]
     np.testing.assert_allclose(res.circle_radii_over_a, truth["circle_radii_over_a"], atol=radius_tol)
     if truth["m"]:
-        d = (np.asarray(res.diameter_angles_deg)[:, None] - np.asarray(truth["diameter_angles_deg"])[None, :])
+        got = np.asarray(res.diameter_angles_deg, float)
+        want = np.asarray(truth["diameter_angles_deg"], float)
+        if not absolute_angles:
+            # rotate so that the first measured diameter sits on its nearest true one
+            d0 = (got[0] - want + 90.0) % 180.0 - 90.0
+            got = got - d0[np.argmin(np.abs(d0))]
+        d = got[:, None] - want[None, :]
         err = np.abs((d + 90.0) % 180.0 - 90.0).min(axis=0)
         assert err.max() < angle_tol, (res.diameter_angles_deg, truth["diameter_angles_deg"])
     c = np.asarray(res.plate["center_px"]) - np.asarray(truth["plate"]["center_px"])
@@ -96,14 +105,15 @@ def test_mode_geometry_and_label(model, m, n, opts):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="rectify.rim finds no rim on this render yet (no_plate); remove when it does",
-                   strict=True)
+@pytest.mark.xfail(reason="open: the rim is found and the mode is right, but the plate centre is 7.7 px "
+                          "(2.3 mm) off with 65 % of the rim traced (the clamped rim's own sand band); "
+                          "remove when it is within 4 px", strict=True)
 def test_rim_only_no_markers():
     rend = _render("clamped-plate", 2, 2, tilt=15.0, markers=False)
     res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
     assert res.status == "ok", res.error
     assert res.rectification["method"] == "rim"
-    _check_geometry(res, rend.truth, rend, centre_tol_px=4.0)
+    _check_geometry(res, rend.truth, rend, centre_tol_px=4.0, absolute_angles=False)
     assert (res.m, res.n, res.model) == (2, 2, "clamped-plate")
 
 
