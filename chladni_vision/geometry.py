@@ -355,7 +355,32 @@ LONE_COMB2_RATIO = (0.90, 1.0)
 LONE_SWITCH_DOUBT = 0.8
 
 
-def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=()) -> dict:
+#: A band is a highlight, not a nodal line, when it is this many sand line widths wide.
+STREAK_WIDE_LINES = 3.0
+
+
+def streak_along(diameter, streaks, width_over_a: float):
+    """The band of segmentation's ``details["streaks"]`` that ``diameter`` runs inside, or None.
+
+    Bands (segment's Hough streaks) give the normal's angle (``angle_deg``: the line runs at
+    +90 deg), the signed ``offset_over_a`` from the centre and ``width_over_a``. The diameter
+    runs inside a band when, out to 0.9 a, it stays within the band's half width plus a line
+    width of the band's centre line. Removed bands are gone from the sand: only kept ones count.
+    """
+    if diameter is None or not streaks:
+        return None
+    for b in streaks:
+        if b.get("removed"):
+            continue
+        d_ang = np.deg2rad(diameter.angle_deg - (b.get("angle_deg", 0.0) + 90.0))
+        apart = 0.9 * abs(np.sin(d_ang)) + abs(b.get("offset_over_a", 1.0))
+        if apart < 0.5 * b.get("width_over_a", 0.0) + width_over_a:
+            return b
+    return None
+
+
+def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), streak=None,
+                        width_over_a: float = 0.04) -> dict:
     """Doubt in [0, 1] that a single traced diameter really means m = 1.
 
     Physics: a mode with m >= 1 has m diameters of similar strength, 180/m apart. One line pair
@@ -363,10 +388,18 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=()) -> d
     as well (faint further diameters of an m = 3 pattern, one of them traced), and when the line
     is not a partial streak weaker than the ring structure (an m = 0 pattern with a ragged band
     or streak through the centre, seen over part of its length). Returns {doubt, rival_m (the
-    comb or 0 the doubt points to), comb_ratio, coverage, strength_over_circles}.
+    comb or 0 the doubt points to), comb_ratio, coverage, strength_over_circles, streak}.
+
+    ``streak``: the kept specular-streak band the line runs inside (:func:`streak_along`). Such
+    a line is in full doubt when the band is far wider than a sand line (a highlight), or when
+    segmentation had no sand texture to check the band against (``reference_ratio`` 0) and
+    no circle backs the sand up: on brushed metal with faint sand the streak is then all that
+    is seen (grid0034, bolted0015: read as m = 1). The rival is the best comb of >= 2 lines
+    (what is left without that line), else m = 0.
     """
     s1 = float(m_scores.get(1, 0.0))
-    out = dict(doubt=0.0, rival_m=None, comb_ratio=None, coverage=None, strength_over_circles=None)
+    out = dict(doubt=0.0, rival_m=None, comb_ratio=None, coverage=None, strength_over_circles=None,
+               streak=False)
     if s1 <= 0:
         return out
     d_comb, rival, best_ratio = 0.0, None, 0.0
@@ -390,6 +423,14 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=()) -> d
             # a partial line weaker than the rings: a streak or ragged band, not a diameter
             if rel < 1.0:
                 d_weak = float(np.clip((0.75 - diameter.coverage) / 0.15, 0.0, 1.0))
+    if streak is not None:
+        wide = streak.get("width_over_a", 0.0) > STREAK_WIDE_LINES * width_over_a
+        unchecked = not streak.get("reference_ratio", 0.0) > 0
+        if wide or (unchecked and not any(c > 0 for c in circle_strengths)):
+            combs = {k: float(v) for k, v in m_scores.items() if k >= 2 and v >= M_MIN_SCORE}
+            out.update(doubt=1.0, streak=True,
+                       rival_m=max(combs, key=combs.get) if combs else 0)
+            return out
     if d_weak > d_comb:
         out.update(doubt=d_weak, rival_m=0)
     elif d_comb > 0:
@@ -785,6 +826,30 @@ MIN_CIRCLE_RADIUS_OVER_A = (0.1093, 0.1627, 0.205, 0.2405, 0.2712, 0.2983, 0.322
 MAX_INTERIOR_CIRCLES, MIN_CIRCLE_MARGIN = 6, 0.95
 
 
+#: A ridge this near the centre may be sand piled against a hub (b/a <= 0.1, plus the pile).
+HUB_BAND_MAX_OVER_A = 0.2
+#: Gap to the next circle, over the innermost one's radius, beyond which the innermost is no
+#: nodal circle: radial nodes of any m <= 1 mode are nearly evenly spaced (Bessel-like), so a
+#: first circle at r1 has its next ones at J0's zero ratios 2.30 r1, 3.60 r1 (J1's are nearer).
+#: Allowing one circle missed: 3.60, and a 15 % margin for the plates' modes and the fit.
+HUB_BAND_GAP_RATIO = 3.598 * 1.15
+
+
+def hub_band_circles(circles, m: int) -> list:
+    """The innermost of ``circles`` (ascending) when it is sand against a centre hub, else [].
+
+    For m <= 1 (m >= 2 patterns are handled by MIN_CIRCLE_RADIUS_OVER_A) a ridge inside
+    HUB_BAND_MAX_OVER_A whose next circle, or the rim when there is none, lies beyond
+    HUB_BAND_GAP_RATIO times its radius fits no mode: two or more circles would be missing in a
+    row. Round a clamped hub the plate is held still and sand piles against the hub's edge.
+    """
+    if m >= 2 or not circles or circles[0].radius_over_a >= HUB_BAND_MAX_OVER_A:
+        return []
+    r1 = circles[0].radius_over_a
+    nxt = circles[1].radius_over_a if len(circles) > 1 else 1.0
+    return [circles[0]] if nxt > HUB_BAND_GAP_RATIO * r1 else []
+
+
 def min_circle_radius_over_a(m: int, max_circles: int = MAX_INTERIOR_CIRCLES) -> float:
     """The smallest interior nodal circle (over a) of any circular model's mode with m diameters
     and at most ``max_circles`` interior circles, from physics.py (seconds: the plates' roots);
@@ -1026,6 +1091,13 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
             continue
         circles.append(c)
     circles.sort(key=lambda c: c.radius_over_a)
+    # Sand against a clamped hub (b <= 0.1 a): the plate is held still there, like at a clamped
+    # rim, and the sand piled on the hub's edge is no nodal circle (a hub dark inside escapes
+    # centre_bolt_radius).
+    hub_band = hub_band_circles(circles, m)
+    if hub_band:
+        circles = circles[len(hub_band):]
+    details["hub_band_circles_over_a"] = [c.radius_over_a for c in hub_band]
     details["rim_band_circles_over_a"] = rim_band
     details["faint_circles_over_a"] = faint
     details["centre_circles_over_a"] = centre_edge
@@ -1033,8 +1105,9 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # when it is a partial line weaker than the rings; its score drops toward the rival's
     # (m itself stays: the traced line is real), so the posterior is split.
     if m == 1:
-        lone = lone_diameter_doubt(m_scores, diameters[0] if diameters else None,
-                                   [c.strength for c in circles])
+        d0 = diameters[0] if diameters else None
+        lone = lone_diameter_doubt(m_scores, d0, [c.strength for c in circles],
+                                   streak_along(d0, sand.details.get("streaks"), width), width)
         if lone["doubt"] > 0 and lone["rival_m"] is not None:
             s1, alt = m_scores[1], m_scores.get(lone["rival_m"], 0.0)
             if alt < s1:

@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chladni_vision.geometry import (M_MIN_SCORE, M_SHARPNESS, NodalGeometry, Polar,
-                                     NodalDiameter, diameter_scores, lone_diameter_doubt,
-                                     m_evidence, measure, nodal_evidence, pick_m, polar_warp,
-                                     radial_profile)
+from chladni_vision.geometry import (M_MIN_SCORE, M_SHARPNESS, NodalCircle, NodalGeometry,
+                                     Polar, NodalDiameter, diameter_scores, hub_band_circles,
+                                     lone_diameter_doubt, m_evidence, measure, nodal_evidence,
+                                     pick_m, polar_warp, radial_profile, streak_along)
 from chladni_vision.segment import segment
 from sandbed import sand_top_view
 
@@ -75,6 +75,93 @@ def test_a_partial_line_weaker_than_the_rings_is_in_doubt():
     assert lone["doubt"] == 1.0 and lone["rival_m"] == 0
     strong = NodalDiameter(angle_deg=30.0, strength=0.5, coverage=0.55)   # rings fainter
     assert lone_diameter_doubt(scores, strong, [0.35, 0.4])["doubt"] == 0.0
+
+
+def _band(line_angle_deg, offset_over_a=0.0, width_over_a=0.03, reference_ratio=0.0,
+          removed=0.0):
+    # segment's streak bands: angle_deg is the Hough normal's, the line runs at +90 deg
+    return dict(angle_deg=line_angle_deg - 90.0, offset_over_a=offset_over_a,
+                width_over_a=width_over_a, reference_ratio=reference_ratio, removed=removed)
+
+
+def test_streak_along_finds_the_band_a_diameter_runs_in():
+    d = NodalDiameter(angle_deg=47.9, strength=0.5, coverage=1.0)
+    assert streak_along(d, [_band(42.2, 0.015, 0.24)], 0.05) is not None    # inside a wide band
+    assert streak_along(d, [_band(47.0, 0.01, 0.03)], 0.04) is not None
+    assert streak_along(d, [_band(42.2, 0.015, 0.03)], 0.04) is None        # 5.7 deg off a thin one
+    assert streak_along(d, [_band(47.9, 0.3, 0.03)], 0.04) is None          # a chord, not through
+    assert streak_along(d, [_band(47.9, removed=1.0)], 0.04) is None        # gone from the sand
+    assert streak_along(d, [], 0.04) is None and streak_along(None, [_band(47.9)], 0.04) is None
+
+
+def test_a_lone_diameter_along_an_unchecked_streak_is_in_doubt():
+    scores = {0: 0.1, 1: 0.85, 2: 0.55, 3: 0.4}
+    line = NodalDiameter(angle_deg=36.0, strength=0.5, coverage=1.0)
+    # no sand texture to check the band against and no circle: the streak is all there is
+    lone = lone_diameter_doubt(scores, line, [], _band(36.0), 0.045)
+    assert lone["doubt"] == 1.0 and lone["streak"] and lone["rival_m"] == 2
+    assert lone_diameter_doubt({0: 0.1, 1: 0.6, 2: 0.2}, line, [], _band(36.0), 0.045)[
+        "rival_m"] == 0                                           # no comb of >= 2 lines
+    # a band far wider than a sand line is a highlight, circles or not
+    wide = _band(36.0, width_over_a=0.24, reference_ratio=0.2)
+    assert lone_diameter_doubt(scores, line, [0.4], wide, 0.05)["doubt"] == 1.0
+    # the sand's texture matched the band's, or circles back the sand up: a sand diameter
+    assert lone_diameter_doubt(scores, line, [], _band(36.0, reference_ratio=0.2), 0.045)[
+        "doubt"] == 0.0
+    assert lone_diameter_doubt(scores, line, [0.4, 0.5], _band(36.0), 0.045)["doubt"] == 0.0
+    assert lone_diameter_doubt(scores, line, [], None, 0.045)["doubt"] == 0.0
+
+
+def test_measure_doubts_a_lone_diameter_on_a_kept_streak_band():
+    # An m = 1 line and nothing else: kept by segmentation as a streak band it had no texture
+    # to check against, it is in full doubt; checked against sand texture, it stands.
+    import dataclasses
+
+    img, c, R, truth = sand_top_view("clamped-membrane", 1, 1, 30.0, size=300, seed=2,
+                                     line_width_over_a=0.03)
+    sand = segment(img, c, R)
+    g0 = measure(sand, c, R)
+    assert g0.m == 1 and not g0.details["lone_diameter"]["streak"]
+    ang = g0.diameters[0].angle_deg
+    for ref, doubted in ((0.0, True), (0.2, False)):
+        det = dict(sand.details, streaks=[_band(ang, 0.0, 0.03, reference_ratio=ref)])
+        g = measure(dataclasses.replace(sand, details=det), c, R)
+        if not g.circles:                 # (with circles the unchecked band is sand-backed)
+            assert g.details["lone_diameter"]["streak"] == doubted
+            assert (g.details["lone_diameter"]["doubt"] == 1.0) == doubted
+
+
+def _circle(r):
+    return NodalCircle(radius_over_a=r, radius_std_over_a=0.002, ellipticity=0.0,
+                       center_offset_over_a=(0.0, 0.0), coverage=1.0, strength=0.5)
+
+
+def test_hub_band_circles_follow_the_spacing_of_radial_nodes():
+    # sand against a 0.1 a hub, a real circle at 0.81 a: no m <= 1 mode leaves that gap
+    assert [c.radius_over_a for c in hub_band_circles([_circle(0.116), _circle(0.81)], 1)] \
+        == [0.116]
+    assert len(hub_band_circles([_circle(0.116)], 0)) == 1          # the rim is the next node
+    # a high-n mode's first circle (clamped membrane (0, 6): 0.113, 0.26, ...) is kept, and so
+    # is one with a circle missed after it
+    assert hub_band_circles([_circle(0.113), _circle(0.26), _circle(0.41)], 0) == []
+    assert hub_band_circles([_circle(0.113), _circle(0.41)], 0) == []
+    assert hub_band_circles([_circle(0.25), _circle(0.9)], 0) == []    # beyond any hub's pile
+    assert hub_band_circles([_circle(0.116), _circle(0.81)], 3) == []  # m >= 2: the heap rule
+
+
+def test_sand_against_a_dark_hub_is_no_nodal_circle():
+    import cv2
+
+    img, c, R, truth = sand_top_view("centre-held-plate", 1, 1, 0.0, size=400, seed=3)
+    g0 = measure(segment(img, c, R), c, R)
+    assert len(g0.circles) == len(truth["circles"]) == 1
+    cc = (int(round(c[0])), int(round(c[1])))
+    cv2.circle(img, cc, int(round(0.1 * R)), 45, -1)                     # the hub, plate-dark
+    cv2.circle(img, cc, int(round(0.12 * R)), 200, max(2, int(0.025 * R)))  # sand piled on it
+    g = measure(segment(img, c, R), c, R)
+    assert [round(x, 2) for x in g.circle_radii_over_a] == [round(truth["circles"][0], 2)]
+    hub = g.details["hub_band_circles_over_a"]
+    assert len(hub) == 1 and abs(hub[0] - 0.12) < 0.01
 
 
 def test_a_partial_line_through_an_m0_pattern_is_reported_as_m0():
