@@ -121,14 +121,14 @@ def test_measure_doubts_a_lone_diameter_on_a_kept_streak_band():
                                      line_width_over_a=0.03)
     sand = segment(img, c, R)
     g0 = measure(sand, c, R)
-    assert g0.m == 1 and not g0.details["lone_diameter"]["streak"]
+    assert g0.m == 1 and not g0.circles and not g0.details["lone_diameter"]["streak"]
     ang = g0.diameters[0].angle_deg
     for ref, doubted in ((0.0, True), (0.2, False)):
         det = dict(sand.details, streaks=[_band(ang, 0.0, 0.03, reference_ratio=ref)])
         g = measure(dataclasses.replace(sand, details=det), c, R)
-        if not g.circles:                 # (with circles the unchecked band is sand-backed)
-            assert g.details["lone_diameter"]["streak"] == doubted
-            assert (g.details["lone_diameter"]["doubt"] == 1.0) == doubted
+        assert g.details["lone_diameter"]["streak"] == doubted
+        assert (g.details["lone_diameter"]["doubt"] == 1.0) == doubted
+        assert (g.m_scores[1] < g0.m_scores[1]) == doubted          # the evidence is split
 
 
 def _circle(r):
