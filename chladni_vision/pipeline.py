@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from . import result as R
 from .result import Result
@@ -184,13 +184,18 @@ def _colour_gain(photo, top) -> float | None:
 
 
 def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: float = TOP_RADIUS_PX,
-               identify_kw: dict | None = None) -> Stages:
+               identify_kw: dict | None = None, polarity_check: str = "auto") -> Stages:
     """Run every stage; never raises for a photo that was read (see the module docstring).
 
     photo: path, io.Photo or array (grey or BGR); rig, camera: paths, dicts or loaded objects;
     models: candidate model names (default physics.CIRCULAR_MODELS); top_radius_px: rim radius
-    of the top view; identify_kw: more keyword arguments for identify.identify.
+    of the top view; identify_kw: more keyword arguments for identify.identify;
+    polarity_check: "auto" reads the sand both ways (heavy sand on the nodes, powder on the
+    antinodes) only when segmentation's polarity is unsure (:func:`polarity_unsure`) and keeps
+    the reading whose mode explains the pattern better; "always" / "never" for diagnostics.
     """
+    if polarity_check not in ("auto", "always", "never"):
+        raise ValueError(f"polarity_check: expected auto, always or never, got {polarity_check!r}")
     t_all = time.perf_counter()
     st = Stages()
     tm = st.timings_ms
@@ -256,7 +261,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     from .segment import segment
 
     t0 = time.perf_counter()
-    st.sand = segment(st.top.image, st.top.center_px, st.top.radius_px)
+    seg_image = st.top.image      # the image segmented (the colour top view, when colour won)
+    st.sand = segment(seg_image, st.top.center_px, st.top.radius_px)
     # Coloured sand of about the plate's brightness: grey shows no sand, or only weak contrast
     # (texture and noise pass the threshold). Only then look at colour: a small reduced decode
     # first (or the colour already in memory) says whether colour holds more contrast than grey,
@@ -273,10 +279,10 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
             from .io import read_photo
 
             colour = st.photo if st.photo.is_color else read_photo(photo, color=True)
-            sand_c = segment(top_view(colour.image, rect, radius_px=top_radius_px).image,
-                             st.top.center_px, st.top.radius_px)
+            top_c = top_view(colour.image, rect, radius_px=top_radius_px).image
+            sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
             if sand_c or not st.sand:
-                st.sand = sand_c
+                st.sand, seg_image = sand_c, top_c
                 tm["colour"] = True
     lap("segment", t0)
     res.particles = getattr(st.sand, "particles", None)
@@ -285,37 +291,28 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         return finish(getattr(st.sand, "status", None) or R.STATUS_NO_PATTERN,
                       getattr(st.sand, "reason", None) or "no sand pattern was found on the plate")
 
-    from .geometry import measure
-
     t0 = time.perf_counter()
-    st.geometry = measure(st.sand, st.top.center_px, st.top.radius_px)
-    lap("geometry", t0)
+    reading = _read(st.sand, st.top, st.ring, models, identify_kw)
+    lap("geometry", t0)       # geometry + identify of the segmentation's own reading
+    tm["identify"] = reading.identify_ms
+    tm["geometry"] = round(tm["geometry"] - reading.identify_ms, 2)
+    if polarity_check == "always" or (polarity_check == "auto" and polarity_unsure(st.sand, reading)):
+        t0 = time.perf_counter()
+        other = _read(_other_sand(st.sand, seg_image, st.top), st.top, st.ring, models, identify_kw)
+        lap("polarity_check", t0)
+        keep = better_reading(reading, other)
+        res.details["polarity"] = {"segment": st.sand.particles, "kept": keep.sand.particles,
+                                   "readings": [r.summary() for r in (reading, other)]}
+        reading = keep
+    st.sand, st.geometry, st.pattern = reading.sand, reading.geometry, reading.pattern
+    st.measurement, st.identification = reading.measurement, reading.identification
+    res.particles = st.sand.particles
     geom = st.geometry
     _fill_geometry(res, geom)
     if not geom:
         return finish(getattr(geom, "status", None) or R.STATUS_NO_PATTERN,
                       getattr(geom, "reason", None) or "no nodal lines were found in the sand")
-
-    from .identify import Measurement, identify
-    from .physics import CIRCULAR_MODELS
-
-    import functools
-
-    from .geometry import nodal_evidence
-    from .verify import pattern_scores, polar_evidence, two_mode_fit
-
-    t0 = time.perf_counter()
-    width = (getattr(geom, "details", {}) or {}).get("line_width_over_a", 0.03)
-    st.pattern = polar_evidence(nodal_evidence(st.sand), st.sand.plate_mask, st.top.center_px,
-                                st.top.radius_px, width)
-    st.measurement = Measurement.from_geometry(geom)
-    if st.ring is not None and st.ring.probability is not None:
-        st.measurement.clamp_ring = st.ring.probability
-    st.identification = ident = identify(st.measurement, models=models or CIRCULAR_MODELS,
-                                         verifier=functools.partial(pattern_scores, st.pattern),
-                                         two_mode=functools.partial(two_mode_fit, st.pattern),
-                                         **(identify_kw or {}))
-    lap("identify", t0)
+    ident = st.identification
     res.details["identify"] = ident.details()
     res.m, res.n, res.model = ident.m, ident.n, ident.model
     res.confidence = round(float(ident.confidence), 4)
@@ -335,6 +332,122 @@ def analyse(photo, rig=None, camera=None, **kw) -> Result:
     :func:`run_stages`.
     """
     return run_stages(photo, rig, camera, **kw).result
+
+
+# ------------------------------------------------------------------------------ polarity
+
+_OTHER = {"nodes": "antinodes", "antinodes": "nodes"}
+
+
+@dataclass
+class Reading:
+    """Geometry and identification of one polarity reading of the sand (identification and
+    pattern None when geometry found no nodal lines)."""
+
+    sand: object
+    geometry: object
+    pattern: object = None
+    measurement: object = None
+    identification: object = None
+    identify_ms: float = 0.0
+
+    @property
+    def pattern_score(self) -> float:
+        """The pattern check's correlation of the best mode's nodal lines with this reading's
+        nodal evidence; -inf when no mode was identified."""
+        ident = self.identification
+        ps = None if ident is None else ident.pattern_score
+        return float("-inf") if ps is None else float(ps)
+
+    def summary(self) -> dict:
+        """particles, status, (m, n) (the best guess when not a clean mode), pattern score and
+        label posterior: what details["polarity"] reports of each reading."""
+        ident = self.identification
+        out = {"particles": self.sand.particles, "status": getattr(self.geometry, "status", None) or "no_pattern",
+               "m": None, "n": None, "pattern_score": None, "label_posterior": None}
+        if ident is not None:
+            g = ident.best_guess or {}
+            out.update(status=ident.status, m=ident.m if ident else g.get("m"), n=ident.n if ident else g.get("n"),
+                       pattern_score=_round(ident.pattern_score, 4),
+                       label_posterior=_round(ident.label_posterior, 4))
+        return out
+
+
+def _read(sand, top, ring, models, identify_kw) -> Reading:
+    """geometry.measure, then (when it found nodal lines) the pattern check's polar evidence
+    and identify.identify, on one reading of the sand."""
+    import functools
+
+    from .geometry import measure, nodal_evidence
+    from .identify import Measurement, identify
+    from .physics import CIRCULAR_MODELS
+    from .verify import pattern_scores, polar_evidence, two_mode_fit
+
+    geom = measure(sand, top.center_px, top.radius_px)
+    out = Reading(sand, geom)
+    if not geom:
+        return out
+    t0 = time.perf_counter()
+    width = (getattr(geom, "details", {}) or {}).get("line_width_over_a", 0.03)
+    out.pattern = polar_evidence(nodal_evidence(sand), sand.plate_mask, top.center_px, top.radius_px, width)
+    out.measurement = Measurement.from_geometry(geom)
+    if ring is not None and ring.probability is not None:
+        out.measurement.clamp_ring = ring.probability
+    out.identification = identify(out.measurement, models=models or CIRCULAR_MODELS,
+                                  verifier=functools.partial(pattern_scores, out.pattern),
+                                  two_mode=functools.partial(two_mode_fit, out.pattern),
+                                  **(identify_kw or {}))
+    out.identify_ms = round((time.perf_counter() - t0) * 1e3, 2)
+    return out
+
+
+def _other_sand(sand, image, top):
+    """The sand read with the other polarity: segmentation again with the polarity forced (powder
+    gets its own background, the plate's envelope, so its wide mounds come out whole; heavy sand
+    the local one), or only the label swapped when that finds no sand."""
+    from .segment import segment
+
+    other = segment(image, top.center_px, top.radius_px, particles=_OTHER[sand.particles])
+    return other if other else replace(sand, particles=_OTHER[sand.particles])
+
+
+#: Nodal lines thinner than this (segment's details["width_over_a"], twice the median half
+#: width of the sand) are lines, never powder mounds (which fill much of the gap between two
+#: nodal lines: >= 0.04 a on every powder render measured): no second reading for them.
+THIN_LINES_OVER_A = 0.035
+#: Pattern score (verify.pattern_scores' correlation) from which a reading's clean mode is
+#: trusted as it is, and which the other reading must reach to replace it.
+POLARITY_TRUST = 0.2
+#: How much higher the other reading's pattern score must be to replace a reading that did give
+#: a clean mode (a powder pattern read as heavy sand also finds some mode in its mounds).
+POLARITY_SWITCH_MARGIN = 0.3
+
+
+def _clean(reading) -> bool:
+    return reading.identification is not None and bool(reading.identification)
+
+
+def polarity_unsure(sand, reading) -> bool:
+    """Whether to read the sand with the other polarity too: only when the segmentation's own
+    reading explains the pattern poorly (no clean mode, or a pattern score below
+    POLARITY_TRUST) and its polarity is not beyond doubt (powder, or sand whose lines are at
+    least as wide as a powder mound). Photos whose mode is clear pay nothing."""
+    if _clean(reading) and reading.pattern_score >= POLARITY_TRUST:
+        return False
+    if sand.particles == "antinodes":
+        return True
+    return float(sand.details.get("width_over_a", 1.0)) >= THIN_LINES_OVER_A
+
+
+def better_reading(first: Reading, second: Reading) -> Reading:
+    """The segmentation's reading (``first``) unless ``second`` gives a clean mode whose pattern
+    score reaches POLARITY_TRUST and beats first's: by anything when first gave no clean mode,
+    by POLARITY_SWITCH_MARGIN when it did. A powder pattern's valleys follow its mode's nodal
+    lines and its mounds do not, and vice versa for heavy sand."""
+    if not _clean(second) or second.pattern_score < POLARITY_TRUST:
+        return first
+    margin = POLARITY_SWITCH_MARGIN if _clean(first) else 0.0
+    return second if second.pattern_score > first.pattern_score + margin else first
 
 
 # ------------------------------------------------------------------------------ helpers
