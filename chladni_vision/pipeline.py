@@ -292,6 +292,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
                       getattr(st.sand, "reason", None) or "no sand pattern was found on the plate")
 
     t0 = time.perf_counter()
+    switched = False
     reading = _read(st.sand, st.top, st.ring, models, identify_kw)
     lap("geometry", t0)       # geometry + identify of the segmentation's own reading
     tm["identify"] = reading.identify_ms
@@ -303,6 +304,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         keep = better_reading(reading, other)
         res.details["polarity"] = {"segment": st.sand.particles, "kept": keep.sand.particles,
                                    "readings": [r.summary() for r in (reading, other)]}
+        switched = keep is other
         reading = keep
     st.sand, st.geometry, st.pattern = reading.sand, reading.geometry, reading.pattern
     st.measurement, st.identification = reading.measurement, reading.identification
@@ -315,7 +317,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     ident = st.identification
     res.details["identify"] = ident.details()
     res.m, res.n, res.model = ident.m, ident.n, ident.model
-    res.confidence = round(float(ident.confidence), 4)
+    # A mode read after overruling segmentation's polarity is only as sure as that polarity.
+    res.confidence = round(float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0), 4)
     res.alternatives = ident.alternatives
     if ident.nodal_diameters is not None:
         res.nodal_diameters = ident.nodal_diameters
@@ -421,6 +424,9 @@ POLARITY_TRUST = 0.2
 #: How much higher the other reading's pattern score must be to replace a reading that did give
 #: a clean mode (a powder pattern read as heavy sand also finds some mode in its mounds).
 POLARITY_SWITCH_MARGIN = 0.3
+#: Factor on the confidence of a mode found in the other reading: P(label | reading) times a
+#: polarity that was in doubt (two competing readings, no calibrated prior between them).
+POLARITY_SWITCH_CONFIDENCE = 0.5
 
 
 def _clean(reading) -> bool:

@@ -93,3 +93,30 @@ def test_always_reports_both_readings_and_keeps_heavy_sand():
 def test_polarity_check_is_validated():
     with pytest.raises(ValueError, match="polarity_check"):
         run_stages(np.zeros((32, 32), np.uint8), polarity_check="sometimes")
+
+
+@pytest.mark.slow
+def test_run_stages_overrules_a_wrong_polarity_and_halves_the_confidence(monkeypatch):
+    """Segmentation (made to) read heavy sand as powder: run_stages tries the other reading,
+    keeps it (the true mode), reports both and carries the doubt into the confidence."""
+    import chladni_vision.segment as seg
+    from chladni_vision.pipeline import POLARITY_SWITCH_CONFIDENCE
+    from test_pipeline import _decode, _render
+
+    real = seg.segment
+
+    def misread(*a, particles=None, **kw):
+        return real(*a, particles="antinodes" if particles is None else particles, **kw)
+
+    monkeypatch.setattr(seg, "segment", misread)
+    rend = _render("clamped-membrane", 2, 3)
+    st = run_stages(_decode(rend), rig=rend.rig, camera=rend.camera)
+    res = st.result
+    assert (res.status, res.m, res.n, res.particles) == ("ok", 2, 3, "nodes")
+    pol = res.details["polarity"]
+    assert (pol["segment"], pol["kept"]) == ("antinodes", "nodes")
+    first = pol["readings"][0]
+    assert first["particles"] == "antinodes" and (first["m"], first["n"]) != (2, 3)
+    assert POLARITY_SWITCH_CONFIDENCE < 1.0
+    assert res.confidence == pytest.approx(st.identification.confidence * POLARITY_SWITCH_CONFIDENCE, abs=1e-4)
+    assert res.confidence > 0.2
