@@ -31,6 +31,7 @@ scale, and maps that are smooth anyway (texture damping, shapes) live on the hal
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -244,6 +245,21 @@ def _fill_smooth_upsample(grid: np.ndarray, b: int, shape, smooth_blocks: float 
 def plate_mask(shape, center_px, radius_px, *, rim_margin: float = 0.015,
                bolt_radius_over_a: float | None = None) -> np.ndarray:
     """Bool mask of the analysed plate area: r < (1 - rim_margin) a and r > bolt radius."""
+    return _plate_mask_ro(tuple(int(v) for v in shape), tuple(float(v) for v in center_px),
+                          float(radius_px), float(rim_margin),
+                          None if bolt_radius_over_a is None else float(bolt_radius_over_a)).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
+    """plate_mask, cached and read-only: the pipeline's top views all share one geometry
+    (same size, centre and radius), so the masks are the same from photo to photo."""
+    m = _plate_mask(shape, center_px, radius_px, rim_margin, bolt_radius_over_a)
+    m.flags.writeable = False
+    return m
+
+
+def _plate_mask(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
     H, W = shape
     cx, cy = center_px
     yy, xx = np.ogrid[:H, :W]
@@ -284,16 +300,25 @@ def _grain_highpass(g):
     return g - cv2.GaussianBlur(g, (0, 0), 1.2)
 
 
-def _texture_excess(g, scale, plate, sigma_d, hp=None):
+def _grain_energy_h(g, hp=None):
+    """The grain high-pass's energy averaged on the half grid (pyrDown: 2x2-area mean, no grain
+    energy lost); ``hp``: that high-pass if already at hand."""
+    import cv2
+
+    if hp is None:
+        hp = _grain_highpass(g)
+    return cv2.pyrDown(hp * hp)
+
+
+def _texture_excess(g, scale, plate, sigma_d, hp=None, e2=None):
     """Grain-scale texture (local RMS of the fine high-pass, relative to the light level) above
     the plate's own (30th percentile): grains make it, smooth light does not. Returned at half
     the work scale (pixel (i, j) is work pixel (2i, 2j)): it is a local RMS over >= 2 sigma_d,
     and it only steers a smooth damping factor."""
     import cv2
 
-    if hp is None:
-        hp = _grain_highpass(g)
-    e2 = cv2.pyrDown(hp * hp)                       # 2x2-area mean: no grain energy lost
+    if e2 is None:
+        e2 = _grain_energy_h(g, hp)
     tex = np.sqrt(np.clip(cv2.GaussianBlur(e2, (0, 0), max(0.5, np.sqrt(max(
         (2.0 * sigma_d) ** 2 - 1.0, 0.0)) / 2)), 0, None))
     h, w = tex.shape
@@ -311,7 +336,9 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
     ns, nt = S.shape
     nch = max(1, -(-nt // chunk))
     Sp = np.pad(S, ((0, 0), (0, nch * chunk - nt)), mode="edge")
-    M = np.median(Sp.reshape(ns, nch, chunk), axis=2)
+    X = np.sort(Sp.reshape(ns, nch, chunk), axis=2)  # short rows: sorting beats np.median
+    h = chunk // 2
+    M = X[..., h] if chunk % 2 else (X[..., h - 1] + X[..., h]) / 2    # = np.median, bit for bit
     M = ndimage.median_filter(M, size=(1, min(n_chunks, nch)), mode="nearest")
     pos = np.clip((np.arange(nt) - 0.5 * (chunk - 1)) / chunk, 0, nch - 1)
     i0 = np.minimum(pos.astype(np.int64), max(nch - 2, 0))
@@ -416,6 +443,21 @@ def _hough_peaks(acc, ang, dist, min_dist: int, min_angle: int, threshold: float
     return ang[kj], dist[ki]
 
 
+@functools.lru_cache(maxsize=4)
+def _hough_chords(shape, cx, cy, Rs):
+    """The plate's chord length (at least 1 px) along every line of ``hough_line``'s default
+    accumulator for an image of ``shape`` (rows: distance, cols: the 180 angles), and where it
+    is > 0.6 Rs; read-only and cached (a function of the geometry alone)."""
+    thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
+    off = int(np.ceil(np.sqrt(shape[0] * shape[0] + shape[1] * shape[1])))
+    dist = np.linspace(-off, off, 2 * off + 1)                      # as hough_line's
+    rho = dist[:, None] - (cx * np.cos(thetas) + cy * np.sin(thetas))[None, :]
+    chord = 2.0 * np.sqrt(np.clip(Rs * Rs - rho * rho, 0, None))
+    long_, chord1 = chord > 0.6 * Rs, np.maximum(chord, 1)
+    long_.flags.writeable = chord1.flags.writeable = False
+    return long_, chord1
+
+
 def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_bands: int = 4):
     """Candidate specular streaks on ``g`` (a reduced work image): (bands, hough_fill_max).
 
@@ -439,9 +481,8 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
     acc, ang, dist = hough_line(cand, thetas)
     cx, cy = center
-    rho = dist[:, None] - (cx * np.cos(ang) + cy * np.sin(ang))[None, :]
-    chord = 2.0 * np.sqrt(np.clip(Rs * Rs - rho * rho, 0, None))
-    fill = np.where(chord > 0.6 * Rs, acc / np.maximum(chord, 1), 0.0)
+    long_, chord1 = _hough_chords(g.shape, float(cx), float(cy), float(Rs))
+    fill = np.divide(acc, chord1, out=np.zeros(acc.shape), where=long_)
     if not (fill >= 0.5).any():
         return [], float(fill.max())
     pa, pd = _hough_peaks(fill, ang, dist, max(3, int(0.06 * Rs)), 6, 0.5, max_bands)
@@ -452,7 +493,7 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     g = np.ascontiguousarray(g, np.float32)
     plate_u8 = plate.astype(np.uint8)
     half, edge, chunk = _strip_geometry(Rs)
-    yy, xx = np.ogrid[:H, :W]
+    cand_y, cand_x = np.nonzero(cand)
     bands = []
     for a, d in zip(pa, pd):
         r0 = d - (cx * np.cos(a) + cy * np.sin(a))
@@ -481,7 +522,8 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         Xs = cv2.remap(excess, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
         Rs_ = cv2.remap(rel, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
         ratio = float(np.median(Xs) / max(np.median(Rs_), 1e-9))
-        sd = (xx - cx) * st["nx"] + (yy - cy) * st["ny"] - r0
+        # (only the candidate pixels: the reference below is taken there)
+        sd = (cand_x - cx) * st["nx"] + (cand_y - cy) * st["ny"] - r0
         off_band = ~((sd > lo_ - half - edge) & (sd < hi_ - half + edge))
         bands.append(dict(angle_deg=float(np.rad2deg(a)), offset_over_a=float((r0 + j - half) / Rs),
                           width_over_a=float((hi_ - lo_ + 1) / Rs), contrast=top, cover=cov,
@@ -489,12 +531,13 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     if not bands:
         return [], float(fill.max())
     # reference: the texture ratio of the bright candidates off every band (sand, if bright)
-    off = cand.copy()
+    off = np.ones(cand_y.size, bool)
     for b in bands:
         off &= b.pop("_off")
-    ref_pix = off if sand_brighter else plate & (r < 2 * med - thr)
+    ref_pix = (cand_y[off], cand_x[off]) if sand_brighter else plate & (r < 2 * med - thr)
+    n_ref = ref_pix[0].size if sand_brighter else int(ref_pix.sum())
     rest = float(np.percentile(excess[ref_pix] / np.maximum(rel[ref_pix], 1e-9), 70)) \
-        if ref_pix.sum() > 50 else 0.0
+        if n_ref > 50 else 0.0
     for b in bands:
         # Smooth: far less texture for its contrast than the sand has (or, when the sand shows
         # no texture to compare with, hardly any texture at all). A band through the centre is
@@ -512,7 +555,7 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     return bands, float(fill.max())
 
 
-def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None,
+def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None, e2h=None,
               max_bands: int = 4):
     """Remove specular streaks (reflected tube lights, a window edge) from the work image ``g``.
 
@@ -539,8 +582,8 @@ def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None,
         above the plate's own, and the low-pass contrast ``r``. The high-pass is taken at the
         work scale (grains are 1-2 px there; at half scale a brushed or rubber texture looks
         like grain), its energy then averaged on the half grid."""
-        h_ = _grain_highpass(g) if hp is None else hp
-        e2 = cv2.GaussianBlur(cv2.pyrDown(h_ * h_), (0, 0), 0.87)[:hh, :wh]
+        e2 = cv2.GaussianBlur(_grain_energy_h(g, hp) if e2h is None else e2h, (0, 0),
+                              0.87)[:hh, :wh]
         lvl = np.abs(lp) + 1e-6
         tex = np.sqrt(np.clip(e2, 0, None)) / lvl
         t_plate = float(_pct(tex, ph[:hh, :wh], 30))
@@ -774,7 +817,7 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         raise ValueError(f"bolt_radius_over_a: must be in [0, 0.5), got {bolt_radius_over_a!r}")
     H, W = img.shape[:2]
     # the colour axis from the plate only (0.9 a: not the rim's edge)
-    grey = to_grey(img, plate_mask(img.shape[:2], (cx, cy), R, rim_margin=0.1)
+    grey = to_grey(img, _plate_mask_ro(img.shape[:2], (cx, cy), R, 0.1, None)
                    if img.ndim == 3 else None)
 
     # --- working scale
@@ -787,10 +830,9 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         g, sx, sy = grey, 1.0, 1.0
     cxs, cys = (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
     Rs = R * 0.5 * (sx + sy)
-    plate_full = plate_mask((H, W), (cx, cy), R, rim_margin=rim_margin,
-                            bolt_radius_over_a=bolt_radius_over_a)
-    plate = plate_mask(g.shape, (cxs, cys), Rs, rim_margin=rim_margin,
-                       bolt_radius_over_a=bolt_radius_over_a)
+    bolt = None if bolt_radius_over_a is None else float(bolt_radius_over_a)
+    plate_full = _plate_mask_ro((H, W), (cx, cy), R, float(rim_margin), bolt)
+    plate = _plate_mask_ro(g.shape, (cxs, cys), Rs, float(rim_margin), bolt)
     details: dict = {"work_scale": float(0.5 * (sx + sy)), "work_radius_px": float(Rs)}
     n_plate = int(plate.sum())
     if n_plate < 200:
@@ -821,11 +863,11 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     medf = np.where(np.isfinite(med), med, np.nanmedian(med))
     ref_h = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape,
                                   step=2)
-    hp_g = _grain_highpass(g)
-    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, hp=hp_g)
+    e2_g = _grain_energy_h(g)       # (shared by the streak and the highlight texture tests)
+    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, e2h=e2_g)
     if g2 is not g:
-        hp_g = None
         g = g2.astype(np.float32)
+        e2_g = _grain_energy_h(g)
         lo, med, hi = _block_percentiles(g, plate, b, (0.15, 0.5, 0.85))
         fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
     sign = 1.0 if sand_brighter else -1.0
@@ -848,7 +890,7 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         frac_grain = float(np.mean(rp - q30 > 4 * noise))
         sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
         dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
-        excess = _texture_excess(g, scale, plate, sigma_d, hp=hp_g)
+        excess = _texture_excess(g, scale, plate, sigma_d, e2=e2_g)
         dens = _suppress_smooth_highlights(dens, excess, plate, sigma_d, details)
         floor, top = (float(v) for v in _pct(dens, plate, [20, 99.5]))
         details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
@@ -965,11 +1007,11 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     mask_full = (dens_full > t) & plate_full
     ok = bool(mask.sum() >= min_area)
     return SandMask(ok=ok, reason=None if ok else "no sand found on the plate",
-                    density=dens_full, mask=mask_full, plate_mask=plate_full, particles=particles,
+                    density=dens_full, mask=mask_full, plate_mask=plate_full.copy(), particles=particles,
                     coverage=coverage, details=details)
 
 
 def _empty(H, W, plate_full, reason, details, *, wants_color: bool = False) -> SandMask:
     return SandMask(ok=False, reason=reason, density=np.zeros((H, W), np.float32),
-                    mask=np.zeros((H, W), bool), plate_mask=plate_full, particles="nodes",
+                    mask=np.zeros((H, W), bool), plate_mask=plate_full.copy(), particles="nodes",
                     coverage=0.0, details=details, status="no_pattern", wants_color=wants_color)
