@@ -259,6 +259,14 @@ def _plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) 
     return m
 
 
+@functools.lru_cache(maxsize=8)
+def _outside_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
+    """~_plate_mask_ro(...), cached and read-only."""
+    m = ~_plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a)
+    m.flags.writeable = False
+    return m
+
+
 def _plate_mask(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
     H, W = shape
     cx, cy = center_px
@@ -278,7 +286,8 @@ def _components_shape(mask: np.ndarray, min_area: int):
     the area-weighted 90th percentile half-width (px) of the mask's components."""
     import cv2
 
-    n, lab, st, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    m8 = mask.astype(np.uint8)
+    n, lab, st, _ = cv2.connectedComponentsWithStats(m8, connectivity=8)
     if n <= 1:
         return 0.0, 0.0, 0
     area = st[1:, cv2.CC_STAT_AREA].astype(float)
@@ -288,7 +297,7 @@ def _components_shape(mask: np.ndarray, min_area: int):
         return 0.0, 0.0, 0
     compact = area[keep] / side[keep] ** 2
     w = area[keep] / area[keep].sum()
-    dt = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+    dt = cv2.distanceTransform(m8, cv2.DIST_L2, 3)
     half_w = float(_pct(dt, mask, 90)) if mask.any() else 0.0
     return float((compact * w).sum()), half_w, int(keep.sum())
 
@@ -697,7 +706,25 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     return dens * f
 
 
-def _polarity_features(dens, plate, center, Rs) -> dict:
+def _polar_valid(plate, c, Rs):
+    """The cells of _polarity_features's polar grid that lie wholly on the plate."""
+    import cv2
+
+    flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+    V = cv2.warpPolar(plate.astype(np.float32), (100, 360), c, Rs, flags) > 0.5
+    return V.reshape(72, 5, 50, 2).all(axis=(1, 3))
+
+
+@functools.lru_cache(maxsize=8)
+def _polar_valid_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a):
+    """_polar_valid of a plate_mask (a function of the geometry alone: cached, read-only)."""
+    V = _polar_valid(_plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a),
+                     center_px, radius_px)
+    V.flags.writeable = False
+    return V
+
+
+def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
     """Polar statistics of the sand that tell nodal lines from antinodal mounds.
 
     On a coarse polar grid (5 deg x 0.02 a, 0.12..0.94 a): ``angular_fraction``, the share of
@@ -713,9 +740,8 @@ def _polarity_features(dens, plate, center, Rs) -> dict:
     flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
     c = (float(center[0]), float(center[1]))
     P = cv2.warpPolar(np.ascontiguousarray(dens, np.float32), (100, 360), c, Rs, flags)
-    V = cv2.warpPolar(plate.astype(np.float32), (100, 360), c, Rs, flags) > 0.5
     P = P.reshape(72, 5, 50, 2).mean(axis=(1, 3))
-    V = V.reshape(72, 5, 50, 2).all(axis=(1, 3))
+    V = _polar_valid(plate, c, Rs) if valid is None else valid
     r = (np.arange(50) + 0.5) / 50
     cols = (r > 0.12) & (r < 0.94) & V.all(axis=0)
     out = {"angular_fraction": 0.0, "ray_continuity": 1.0, "centre_ratio": 0.0}
@@ -772,20 +798,29 @@ def _ring_duty(dens, plate, center, R, step: float = 0.005):
     return float(np.median(pr["widths"]) / np.median(np.diff(pk))), int(len(pk))
 
 
-def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
-    """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
-    H, W = dens.shape
+@functools.lru_cache(maxsize=4)
+def _rim_bins(shape, center, R, r0, r1, step):
+    """The ring bins of _rim_profile (a function of the geometry alone: cached, read-only)."""
+    H, W = shape
     # rows/cols of the annulus only, every second one (a ring 0.005 a wide still holds hundreds)
     y0, y1 = max(0, int(center[1] - r1 * R)), min(H, int(center[1] + r1 * R) + 2)
     x0, x1 = max(0, int(center[0] - r1 * R)), min(W, int(center[0] + r1 * R) + 2)
-    dens = dens[y0:y1:2, x0:x1:2]
     yy, xx = np.ogrid[y0:y1:2, x0:x1:2]
     r = np.hypot((xx - center[0]).astype(np.float32), (yy - center[1]).astype(np.float32)) / R
     sel = (r >= r0) & (r < r1)
     k = ((r[sel] - r0) / step).astype(np.int64)
     nb = int(round((r1 - r0) / step))
     cnt = np.bincount(k, minlength=nb)[:nb]
-    tot = np.bincount(k, weights=dens[sel], minlength=nb)[:nb]
+    for a in (sel, k, cnt):
+        a.flags.writeable = False
+    return (slice(y0, y1, 2), slice(x0, x1, 2)), sel, k, cnt, nb
+
+
+def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
+    """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
+    win, sel, k, cnt, nb = _rim_bins(dens.shape, (float(center[0]), float(center[1])), float(R),
+                                     r0, r1, step)
+    tot = np.bincount(k, weights=dens[win][sel], minlength=nb)[:nb]
     with np.errstate(invalid="ignore", divide="ignore"):
         prof = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
     return np.vstack([r0 + (np.arange(nb) + 0.5) * step, prof])
@@ -834,7 +869,8 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     plate_full = _plate_mask_ro((H, W), (cx, cy), R, float(rim_margin), bolt)
     plate = _plate_mask_ro(g.shape, (cxs, cys), Rs, float(rim_margin), bolt)
     details: dict = {"work_scale": float(0.5 * (sx + sy)), "work_radius_px": float(Rs)}
-    n_plate = int(plate.sum())
+    geo = (g.shape, (cxs, cys), Rs, float(rim_margin), bolt)     # the work-scale plate's key
+    n_plate = int(np.count_nonzero(plate))
     if n_plate < 200:
         return _empty(H, W, plate_full, "the plate area is too small to analyse", details)
 
@@ -844,13 +880,13 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     med_h = _fill_smooth_upsample(med, b, g.shape, step=2)
     fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
     sub = plate[::2, ::2]
-    res0 = (fine[::2, ::2] - med_h)[::2, ::2][sub[::2, ::2]]     # every 4th pixel
+    res0 = (fine[::4, ::4] - med_h[::2, ::2])[sub[::2, ::2]]     # every 4th pixel
     p = np.percentile(res0, [0.5, 50.0, 99.5])
     tail_skew = float((p[2] + p[0] - 2 * p[1]) / max(p[2] - p[0], 1e-9))
     # Grains are small dots: at grain scale they skew the high-pass toward their side, while
     # glare, streaks, light gradients (smooth) and brushed or rubber textures (symmetric) do not.
     # (sampled on the half grid: a 2-px blur of g there is pyrDown's ~1 px and 0.87 more)
-    hp = (g[::2, ::2] - cv2.GaussianBlur(cv2.pyrDown(g), (0, 0), 0.87))[::2, ::2][sub[::2, ::2]]
+    hp = (g[::4, ::4] - cv2.GaussianBlur(cv2.pyrDown(g), (0, 0), 0.87)[::2, ::2])[sub[::2, ::2]]
     q = np.percentile(hp, [0.5, 50.0, 99.5])
     grain_skew = float((q[2] + q[0] - 2 * q[1]) / max(q[2] - q[0], 1e-9))
     if sand_brighter is None:
@@ -877,8 +913,11 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         background: (dens, floor, top, contrast, noise)."""
         # --- residual relative to the light level
         level = float(_pct(bg, plate, 50, 4))
-        scale = np.maximum(bg, 0.0) + 0.5 * abs(level) + 1e-6
-        resid = sign * (fine - bg) / scale
+        scale = np.maximum(bg, 0.0)
+        scale += 0.5 * abs(level)
+        scale += 1e-6
+        resid = fine - bg if sign > 0 else bg - fine        # (in place: these are big maps)
+        resid /= scale
         # Noise floor from the side of the histogram that has no sand.
         rp = resid[::3, ::3][plate[::3, ::3]]
         q10, q30 = (float(v) for v in np.percentile(rp, [10, 30]))   # floats: keep float32 maps
@@ -886,7 +925,8 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         details["noise_rel"] = noise
 
         # --- density: blurred positive residual, normalised by its high percentile
-        grains = np.clip(resid - q30, 0, None)
+        grains = resid - q30
+        np.clip(grains, 0, None, out=grains)
         frac_grain = float(np.mean(rp - q30 > 4 * noise))
         sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
         dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
@@ -909,14 +949,16 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         """Normalised density (0 off the plate), Otsu threshold and mask."""
         from skimage.filters import threshold_otsu
 
-        dens = np.clip((dens - floor) / max(top - floor, 1e-9), 0.0, 1.0).astype(np.float32)
+        dens = (dens - floor).astype(np.float32, copy=False)
+        dens /= max(top - floor, 1e-9)
+        np.clip(dens, 0.0, 1.0, out=dens)
         # Sand against the rim (clamped edges) lies in the rim margin: keep its radial profile.
         details["rim_profile"] = _rim_profile(dens, (cxs, cys), Rs)
-        dens[~plate] = 0.0
+        np.copyto(dens, 0.0, where=_outside_ro(*geo))
         # --- mask: Otsu on the density, kept within sane bounds
         t = float(np.clip(threshold_otsu(dens[::2, ::2][plate[::2, ::2]]), 0.15, 0.6))
         details["threshold"] = t
-        return dens, t, (dens > t) & plate
+        return dens, t, dens > t                   # (t > 0: on the plate only)
 
     for variant in ("median", "minmax"):
         # A few blocks can be all sand (dense bands, mounds). First such blocks (outliers toward
@@ -946,11 +988,12 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     # (on the half grid: areas and widths of mounds and lines >= 0.01 a, 3 px there)
     compact, half_w, n_comp = _components_shape(mask[::2, ::2], max(1, min_area // 4))
     half_w *= 2.0
-    coverage = float(mask.sum() / n_plate)
+    n_mask = int(np.count_nonzero(mask))
+    coverage = float(n_mask / n_plate)
     width_over_a = 2.0 * half_w / Rs
     details.update(compactness=compact, width_over_a=width_over_a, n_components=n_comp)
     if particles is None:
-        feats = _polarity_features(dens, plate, (cxs, cys), Rs)
+        feats = _polarity_features(dens, plate, (cxs, cys), Rs, valid=_polar_valid_ro(*geo))
         details.update(feats)
         # Physics first (the nodal set is diameters through the centre plus circles):
         # - an angular pattern (m >= 1): heavy sand runs along the diameters from the centre
@@ -995,17 +1038,20 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         d2, f2, t2, c2, _ = density_for(bg)
         if t2 > 0 and c2 >= 1.3:
             dens, t, mask = finish(d2, f2, t2)
-            coverage = float(mask.sum() / n_plate)
+            n_mask = int(np.count_nonzero(mask))
+            coverage = float(n_mask / n_plate)
             details["background"] = "envelope"
 
     # --- back to the top view's size
     if s < 1.0:
         dens_full = cv2.resize(dens, (W, H), interpolation=cv2.INTER_LINEAR)
-        dens_full[~plate_full] = 0.0
+        np.copyto(dens_full, 0.0, where=_outside_ro((H, W), (cx, cy), R, float(rim_margin), bolt))
     else:
         dens_full = dens
-    mask_full = (dens_full > t) & plate_full
-    ok = bool(mask.sum() >= min_area)
+    # (t > 0: zero density is off the plate; at s = 1 the work plate is the full one up to
+    # rounding of the centre)
+    mask_full = dens_full > t if s < 1.0 else (dens_full > t) & plate_full
+    ok = bool(n_mask >= min_area)
     return SandMask(ok=ok, reason=None if ok else "no sand found on the plate",
                     density=dens_full, mask=mask_full, plate_mask=plate_full.copy(), particles=particles,
                     coverage=coverage, details=details)
