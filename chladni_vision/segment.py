@@ -528,8 +528,9 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         if bp is None:
             continue
         j, top, lo_, hi_, cov = bp
-        Xs = cv2.remap(excess, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
-        Rs_ = cv2.remap(rel, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
+        mxb, myb = st["mx"][lo_:hi_ + 1], st["my"][lo_:hi_ + 1]       # the band's rows only
+        Xs = cv2.remap(excess, mxb, myb, cv2.INTER_LINEAR)[:, cols]
+        Rs_ = cv2.remap(rel, mxb, myb, cv2.INTER_LINEAR)[:, cols]
         ratio = float(np.median(Xs) / max(np.median(Rs_), 1e-9))
         # (only the candidate pixels: the reference below is taken there)
         sd = (cand_x - cx) * st["nx"] + (cand_y - cy) * st["ny"] - r0
@@ -685,7 +686,10 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
         return dens
     f = np.clip((ratio / rho - 0.15) / 0.25, 0.0, 1.0)
     # Faint density (noise level) is not judged: its ratio is meaningless.
-    dp = dh[ph]
+    # (its median and MAD from every second half-grid pixel: ~20 000 values, 4x less to sort)
+    dp = dh[::2, ::2][ph[::2, ::2]]
+    if dp.size < 50:
+        dp = dh[ph]
     med = float(np.median(dp))
     mad = 1.4826 * float(np.median(np.abs(dp - med)))
     f = np.where(dh > med + 3.0 * mad, f, 1.0).astype(np.float32)
@@ -920,7 +924,8 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         resid /= scale
         # Noise floor from the side of the histogram that has no sand.
         rp = resid[::3, ::3][plate[::3, ::3]]
-        q10, q30 = (float(v) for v in np.percentile(rp, [10, 30]))   # floats: keep float32 maps
+        # (floats: keep float32 maps; the median too, from the same partition)
+        q10, q30, q50 = (float(v) for v in np.percentile(rp, [10, 30, 50]))
         noise = max(float(q30 - q10) / 0.77, 1e-6)  # (z30 - z10) of a normal = 0.77 sigma
         details["noise_rel"] = noise
 
@@ -936,7 +941,7 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
         # Sand lies on one side of the background; noise, texture and JPEG on both. The mirror
         # image of the density (the other side) is what no sand looks like.
-        med = float(np.median(rp))
+        med = q50
         # (at half scale: a ratio of high percentiles of blurred maps)
         rh, ph = resid[::2, ::2], plate[::2, ::2]
         mirror = cv2.GaussianBlur(np.clip(med - rh, 0, None), (0, 0), 0.5 * sigma_d)
