@@ -344,11 +344,19 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
 
     ns, nt = S.shape
     nch = max(1, -(-nt // chunk))
-    Sp = np.pad(S, ((0, 0), (0, nch * chunk - nt)), mode="edge")
+    Sp = np.empty((ns, nch * chunk), S.dtype)          # edge-padded to whole chunks
+    Sp[:, :nt] = S
+    Sp[:, nt:] = S[:, -1:]
     X = np.sort(Sp.reshape(ns, nch, chunk), axis=2)  # short rows: sorting beats np.median
     h = chunk // 2
     M = X[..., h] if chunk % 2 else (X[..., h - 1] + X[..., h]) / 2    # = np.median, bit for bit
-    M = ndimage.median_filter(M, size=(1, min(n_chunks, nch)), mode="nearest")
+    k = min(n_chunks, nch)
+    if k % 2:       # odd window: the middle of each sorted window (= median_filter, "nearest")
+        Mp = np.concatenate([np.repeat(M[:, :1], k // 2, 1), M, np.repeat(M[:, -1:], k // 2, 1)],
+                            axis=1)
+        M = np.sort(np.lib.stride_tricks.sliding_window_view(Mp, k, axis=1), axis=2)[..., k // 2]
+    else:
+        M = ndimage.median_filter(M, size=(1, k), mode="nearest")
     pos = np.clip((np.arange(nt) - 0.5 * (chunk - 1)) / chunk, 0, nch - 1)
     i0 = np.minimum(pos.astype(np.int64), max(nch - 2, 0))
     w = pos - i0
@@ -673,7 +681,7 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     import cv2
 
     h, w = excess_h.shape
-    dh = dens[:2 * h:2, :2 * w:2]
+    dh = np.ascontiguousarray(dens[:2 * h:2, :2 * w:2])    # (used 6 times: one compact copy)
     ph = plate[:2 * h:2, :2 * w:2]
     hi = float(_pct(dh, ph, 99.5, 2))
     cand = ph & (dh > 0.2 * hi)
@@ -684,7 +692,10 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     details["texture_ratio"] = rho
     if rho <= 1e-3:
         return dens
-    f = np.clip((ratio / rho - 0.15) / 0.25, 0.0, 1.0)
+    f = ratio / rho
+    f -= 0.15
+    f /= 0.25
+    np.clip(f, 0.0, 1.0, out=f)
     # Faint density (noise level) is not judged: its ratio is meaningless.
     # (its median and MAD from every second half-grid pixel: ~20 000 values, 4x less to sort)
     dp = dh[::2, ::2][ph[::2, ::2]]
@@ -692,7 +703,8 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
         dp = dh[ph]
     med = float(np.median(dp))
     mad = 1.4826 * float(np.median(np.abs(dp - med)))
-    f = np.where(dh > med + 3.0 * mad, f, 1.0).astype(np.float32)
+    np.copyto(f, 1.0, where=~(dh > med + 3.0 * mad))
+    f = f.astype(np.float32, copy=False)
     details["smooth_fraction"] = float(np.mean(f[cand] < 0.5))
     if details["smooth_fraction"] == 0.0 and f.min() >= 1.0:
         return dens
@@ -707,7 +719,7 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     if f.shape != dens.shape:
         f = np.pad(f, ((0, max(0, H - f.shape[0])), (0, max(0, W - f.shape[1]))),
                    mode="edge")[:H, :W]
-    return dens * f
+    return np.multiply(dens, f, out=f)
 
 
 def _polar_valid(plate, c, Rs):
