@@ -165,14 +165,24 @@ def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
     surface through these values anyway)."""
     H, W = img.shape
     Hb, Wb = -(-H // b), -(-W // b)
-    pad = ((0, Hb * b - H), (0, Wb * b - W))
-    v = np.pad(valid, pad, constant_values=False)
-    x = np.pad(img, pad, mode="edge")
     st = 2 if b >= 12 else 1
     bs = -(-b // st)
-    v = v.reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
-    x = x.reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
-    x = np.where(v, x, np.float32(np.inf)).transpose(0, 2, 1, 3).reshape(Hb, Wb, bs * bs)
+    if b % st == 0:
+        # the samples are every st-th pixel: take them by slicing, not from a padded copy of the
+        # whole image (past the image's edge: not valid, as the padding was)
+        vs, xs = valid[::st, ::st], img[::st, ::st]
+        v = np.zeros((Hb * bs, Wb * bs), bool)
+        v[:vs.shape[0], :vs.shape[1]] = vs
+        x = np.full(v.shape, np.inf, np.result_type(img.dtype, np.float32))
+        np.copyto(x[:xs.shape[0], :xs.shape[1]], xs, where=vs)
+        v = v.reshape(Hb, bs, Wb, bs)
+        x = x.reshape(Hb, bs, Wb, bs)
+    else:
+        pad = ((0, Hb * b - H), (0, Wb * b - W))
+        v = np.pad(valid, pad, constant_values=False).reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
+        x = np.pad(img, pad, mode="edge").reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
+        x = np.where(v, x, np.float32(np.inf))
+    x = x.transpose(0, 2, 1, 3).reshape(Hb, Wb, bs * bs)
     n = v.sum(axis=(1, 3))
     x.sort(axis=-1)
     out = []
