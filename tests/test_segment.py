@@ -266,3 +266,81 @@ def test_weak_grey_contrast_turns_to_colour(tmp_path):
     assert tm.get("colour_gain", 0) > 2.0 and tm.get("colour")
     assert st.result.status == "ok" and (st.result.m, st.result.n) == (1, 2)
     assert st.sand.details["contrast"] > 5.0
+
+
+# ---------------------------------------------------------------- fast paths (speed) are exact
+
+def test_plate_mask_cache_hands_out_independent_copies():
+    """The masks are cached per geometry (every pipeline top view shares one): a caller that
+    writes into the mask it got must not change the next caller's."""
+    a = plate_mask((101, 101), (50.0, 50.0), 40.0, rim_margin=0.1)
+    assert a.flags.writeable and a[50, 50]
+    a[:] = False
+    b = plate_mask((101, 101), (50.0, 50.0), 40.0, rim_margin=0.1)
+    assert b[50, 50] and abs(int(b.sum()) - np.pi * 36 ** 2) < 0.01 * np.pi * 36 ** 2
+    sm = segment(np.full((101, 101), 90, np.uint8), (50.0, 50.0), 40.0)
+    sm.plate_mask[:] = False                            # the result's mask is its own too
+    assert segment(np.full((101, 101), 90, np.uint8), (50.0, 50.0), 40.0).plate_mask[50, 50]
+
+
+def test_hough_chords_match_the_accumulator_of_hough_line():
+    from skimage.transform import hough_line
+
+    from chladni_vision.segment import _hough_chords
+
+    shape, (cx, cy), Rs = (173, 181), (88.3, 84.1), 70.0
+    thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
+    acc, ang, dist = hough_line(np.zeros(shape, bool), thetas)
+    long_, chord1 = _hough_chords(shape, cx, cy, Rs)
+    assert long_.shape == acc.shape == chord1.shape
+    rho = dist[:, None] - (cx * np.cos(ang) + cy * np.sin(ang))[None, :]
+    chord = 2.0 * np.sqrt(np.clip(Rs * Rs - rho * rho, 0, None))
+    assert np.array_equal(long_, chord > 0.6 * Rs) and np.array_equal(chord1, np.maximum(chord, 1))
+    # a line through the centre: its chord is the diameter
+    j = int(np.argmin(np.abs(ang)))
+    i = int(np.argmin(np.abs(dist - cx * np.cos(ang[j]) - cy * np.sin(ang[j]))))
+    assert abs(chord1[i, j] - 2 * Rs) < 1.0
+
+
+@pytest.mark.parametrize("chunk,n_chunks", [(10, 5), (7, 5), (4, 3), (6, 4), (50, 5)])
+def test_running_median_cols_equals_median_of_chunks_then_median_filter(chunk, n_chunks):
+    from scipy import ndimage
+
+    from chladni_vision.segment import _running_median_cols
+
+    rng = np.random.default_rng(chunk)
+    S = np.round(rng.normal(size=(9, 123)), 1).astype(np.float32)      # ties too
+    got = _running_median_cols(S, chunk, n_chunks)
+    nch = -(-S.shape[1] // chunk)
+    Sp = np.pad(S, ((0, 0), (0, nch * chunk - S.shape[1])), mode="edge")
+    M = ndimage.median_filter(np.median(Sp.reshape(9, nch, chunk), axis=2),
+                              size=(1, min(n_chunks, nch)), mode="nearest")
+    pos = np.clip((np.arange(S.shape[1]) - 0.5 * (chunk - 1)) / chunk, 0, nch - 1)
+    i0 = np.minimum(pos.astype(np.int64), max(nch - 2, 0))
+    w = pos - i0
+    want = M[:, i0] * (1 - w) + M[:, np.minimum(i0 + 1, nch - 1)] * w
+    assert got.shape == S.shape and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("shape,b", [((70, 90), 16), ((70, 90), 13), ((64, 64), 8), ((33, 47), 5)])
+def test_block_percentiles_equal_per_block_percentiles_of_the_samples(shape, b):
+    from chladni_vision.segment import _block_percentiles
+
+    rng = np.random.default_rng(b)
+    img = rng.normal(100, 20, shape).astype(np.float32)
+    valid = plate_mask(shape, (shape[1] / 2, shape[0] / 2), 0.45 * max(shape), rim_margin=0.0)
+    lo, med = _block_percentiles(img, valid, b, (0.15, 0.5))
+    st = 2 if b >= 12 else 1
+    bs = -(-b // st)
+    for I in range(lo.shape[0]):
+        for J in range(lo.shape[1]):
+            rows = [r for r in range(I * b, I * b + b, st)]
+            cols = [c for c in range(J * b, J * b + b, st)]
+            v = np.array([img[r, c] for r in rows for c in cols
+                          if r < shape[0] and c < shape[1] and valid[r, c]])
+            if v.size < 0.25 * bs * bs:
+                assert np.isnan(lo[I, J]) and np.isnan(med[I, J])
+                continue
+            v.sort()
+            for q, got in ((0.15, lo), (0.5, med)):
+                assert got[I, J] == v[int(np.clip(np.round(q * (v.size - 1)), 0, bs * bs - 1))]
