@@ -408,12 +408,25 @@ def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk):
     return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft)
 
 
+def _median_rows(X: np.ndarray) -> np.ndarray:
+    """np.median(X, axis=1), bit for bit, from one partition (np.median's own overhead is
+    several times the partition's on a strip of a few hundred columns)."""
+    n = X.shape[1]
+    h = n // 2
+    P = np.partition(X, h if n % 2 else [h - 1, h], axis=1)
+    out = P[:, h] if n % 2 else (P[:, h - 1] + P[:, h]) / 2
+    bad = np.isnan(X).any(axis=1)
+    if bad.any():
+        out = np.where(bad, np.nan, out)
+    return out
+
+
 def _band_profile(C, half, edge, min_top):
     """Peak row j (within +-edge of the strip's centre line) of the band's median profile
     across, its height, the rows (lo, hi) above half height and the fraction of the chord
     where the band is seen (> 0.3 of its height); None when too faint or broader than the
     strip (glare, light)."""
-    prof = np.median(C, axis=1)
+    prof = _median_rows(C)
     j = int(np.argmax(prof[half - edge: half + edge + 1])) + half - edge
     top = float(prof[j])
     if top < min_top:
@@ -779,8 +792,7 @@ def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
         return out
     out["angular_fraction"] = float(((Q.mean(axis=1) - Q.mean()) ** 2).sum() * Q.shape[1] / tot)
     Qs = uniform_filter1d(Q, 3, axis=0, mode="wrap")
-    lo = np.percentile(Qs, 15, axis=1)
-    hi = np.percentile(Qs, 90, axis=1)
+    lo, hi = np.percentile(Qs, [15, 90], axis=1)       # (one partition for both)
     w = Qs.mean(axis=1) ** 2
     out["ray_continuity"] = float((w * lo / np.maximum(hi, 1e-9)).sum() / max(w.sum(), 1e-12))
     centre = V[:, :3]
@@ -1080,8 +1092,8 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     mask_full = dens_full > t if s < 1.0 else (dens_full > t) & plate_full
     ok = bool(n_mask >= min_area)
     return SandMask(ok=ok, reason=None if ok else "no sand found on the plate",
-                    density=dens_full, mask=mask_full, plate_mask=plate_full.copy(), particles=particles,
-                    coverage=coverage, details=details)
+                    density=dens_full, mask=mask_full, plate_mask=plate_full.copy(),
+                    particles=particles, coverage=coverage, details=details)
 
 
 def _empty(H, W, plate_full, reason, details, *, wants_color: bool = False) -> SandMask:

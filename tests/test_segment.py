@@ -344,3 +344,15 @@ def test_block_percentiles_equal_per_block_percentiles_of_the_samples(shape, b):
             v.sort()
             for q, got in ((0.15, lo), (0.5, med)):
                 assert got[I, J] == v[int(np.clip(np.round(q * (v.size - 1)), 0, bs * bs - 1))]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_median_rows_is_np_median(dtype):
+    from chladni_vision.segment import _median_rows
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 64, 315):
+        X = np.round(rng.normal(size=(5, n)), 1).astype(dtype)
+        X[3, 0] = np.nan                                  # a NaN row stays NaN, as np.median's
+        want, got = np.median(X, axis=1), _median_rows(X)
+        assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True)
