@@ -27,7 +27,9 @@ How (docs/analysis.md, "Segmentation"):
    background rides up on mounds that wide).
 
 Speed: statistics are percentiles of strided subsamples, streaks are found at half the work
-scale, and maps that are smooth anyway (texture damping, shapes) live on the half grid.
+scale, and maps that are smooth anyway (texture damping, shapes) live on the half grid. What
+depends on the geometry alone (plate masks, the Hough chord lengths, ring bins, polar cells) is
+cached: the pipeline's top views all share one size, centre and radius.
 """
 from __future__ import annotations
 
@@ -597,7 +599,7 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
 
 
 def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None, e2h=None,
-              max_bands: int = 4):
+              gh=None, max_bands: int = 4):
     """Remove specular streaks (reflected tube lights, a window edge) from the work image ``g``.
 
     A streak is a long, straight, bright band across the plate, smooth (no grain texture) and
@@ -607,13 +609,15 @@ def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None, e
     wide and hundreds of px long, and this is most of the cost); a smooth band's running-median
     profile across it is then taken at the work scale and subtracted, so the sand that crosses it
     survives and the plate beside it is not mistaken for dark sand.
-    ``ref_h``: the plate's smooth light level on the half grid. Returns the corrected image
+    ``ref_h``: the plate's smooth light level on the half grid; ``gh``, ``e2h``: ``pyrDown(g)``
+    and the grain energy on the half grid, if at hand. Returns the corrected image
     (or ``g`` itself).
     """
     import cv2
 
     # pyrDown: half size, pixel (x, y) -> (x / 2, y / 2), smoothed before decimation
-    gh = cv2.pyrDown(np.ascontiguousarray(g, np.float32))
+    if gh is None:
+        gh = cv2.pyrDown(np.ascontiguousarray(g, np.float32))
     ph = plate[::2, ::2]
     hh = min(gh.shape[0], ph.shape[0], ref_h.shape[0])
     wh = min(gh.shape[1], ph.shape[1], ref_h.shape[1])
@@ -924,7 +928,9 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     # Grains are small dots: at grain scale they skew the high-pass toward their side, while
     # glare, streaks, light gradients (smooth) and brushed or rubber textures (symmetric) do not.
     # (sampled on the half grid: a 2-px blur of g there is pyrDown's ~1 px and 0.87 more)
-    hp = (g[::4, ::4] - cv2.GaussianBlur(cv2.pyrDown(g), (0, 0), 0.87)[::2, ::2])[sub[::2, ::2]]
+    g = np.ascontiguousarray(g, np.float32)
+    gh = cv2.pyrDown(g)                  # (the streak search works on this half-size copy too)
+    hp = (g[::4, ::4] - cv2.GaussianBlur(gh, (0, 0), 0.87)[::2, ::2])[sub[::2, ::2]]
     q = np.percentile(hp, [0.5, 50.0, 99.5])
     grain_skew = float((q[2] + q[0] - 2 * q[1]) / max(q[2] - q[0], 1e-9))
     if sand_brighter is None:
@@ -938,7 +944,7 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     ref_h = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape,
                                   step=2)
     e2_g = _grain_energy_h(g)       # (shared by the streak and the highlight texture tests)
-    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, e2h=e2_g)
+    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, e2h=e2_g, gh=gh)
     if g2 is not g:
         g = g2.astype(np.float32)
         e2_g = _grain_energy_h(g)
