@@ -376,11 +376,13 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
     return M[:, i0] * (1 - w) + M[:, i1] * w
 
 
-def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk):
+def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk, rows=None):
     """Samples of ``g`` across (rows: s, -half..half) and along (cols: t) the line at angle ``a``
     (normal direction, rad) and offset ``r0`` (px from the centre), on the plate; with the
     running-median profile along the band above the straight baseline between the strip's
-    sides (``C``). None when less than half the chord is on the plate."""
+    sides (``C``). None when less than half the chord is on the plate. ``rows`` (sorted, the
+    first and last ``edge`` rows among them): ``C`` of those rows only (each row's profile is
+    its own), the same values as those rows of the whole strip's."""
     import cv2
 
     sft = np.arange(-half, half + 1.0)
@@ -394,20 +396,36 @@ def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk):
     cols = V[half - edge: half + edge + 1].all(axis=0)        # the band's core on the plate
     if cols.sum() < 0.5 * len(t):
         return None
-    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
     V = V[:, cols]
     # off the plate (a streak near the rim): the nearest sample on the plate along s
+    near = None
     if not V.all():
         idx = np.where(V, np.arange(len(sft))[:, None], -1)
         first = np.maximum.accumulate(idx, axis=0)
         idx2 = np.where(V, np.arange(len(sft))[:, None], len(sft))
         last = np.minimum.accumulate(idx2[::-1], axis=0)[::-1]
-        near = np.where(first >= 0, first, last)
-        S = np.take_along_axis(S, np.clip(near, 0, len(sft) - 1), axis=0)
+        near = np.clip(np.where(first >= 0, first, last), 0, len(sft) - 1)
+    if rows is not None:
+        # only these rows' samples (each taken where the whole strip's would be: remap is
+        # pointwise), and their profiles
+        mxc, myc = mx[:, cols], my[:, cols]
+        if near is not None:
+            mxc = np.take_along_axis(mxc, near[rows], axis=0)
+            myc = np.take_along_axis(myc, near[rows], axis=0)
+        else:
+            mxc, myc = mxc[rows], myc[rows]
+        S = cv2.remap(g, mxc, myc, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        P = _running_median_cols(S, chunk, 5)
+        lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
+        C = P - (lo_side[None, :] * (1 - frac[rows]) + hi_side[None, :] * frac[rows])
+        return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=rows)
+    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
+    if near is not None:
+        S = np.take_along_axis(S, near, axis=0)
     P = _running_median_cols(S, chunk, 5)
     lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
     C = P - (lo_side[None, :] * (1 - frac) + hi_side[None, :] * frac)
-    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft)
+    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=None)
 
 
 def _median_rows(X: np.ndarray) -> np.ndarray:
@@ -536,10 +554,15 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     plate_u8 = plate.astype(np.uint8)
     half, edge, chunk = _strip_geometry(Rs)
     cand_y, cand_x = np.nonzero(cand)
+    ri = np.arange(2 * half + 1)
+    rows_first = np.flatnonzero((np.abs(ri - half) <= 3 * edge) | (ri < edge)
+                                | (ri > 2 * half - edge))
     bands = []
     for a, d in zip(pa, pd):
         r0 = d - (cx * np.cos(a) + cy * np.sin(a))
-        st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk)
+        a0, r00 = a, r0
+        # (this first strip serves the centroid: its core and the sides its baseline needs)
+        st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk, rows=rows_first)
         if st is None:
             continue
         # The Hough bin is 1 deg and 1 px: refine the line on the band's centroid along it
@@ -547,7 +570,7 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         C, sft = st["C"], st["sft"]
         tc = st["t"][st["cols"]]
         core = np.abs(sft) <= 3 * edge
-        w_ = np.clip(C[core], 0, None)
+        w_ = np.clip(C[core if st["rows"] is None else core[st["rows"]]], 0, None)
         w_ = np.clip(w_ - 0.5 * w_.max(axis=0, keepdims=True), 0, None)
         with np.errstate(invalid="ignore", divide="ignore"):
             cen = (w_ * sft[core][:, None]).sum(axis=0) / w_.sum(axis=0)
@@ -555,7 +578,13 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         if okc.sum() > 20:
             slope, icpt = np.polyfit(tc[okc], cen[okc], 1)
             a, r0 = a + np.arctan(slope), r0 + icpt
-            st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk) or st
+            refined = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk)
+        else:
+            refined = None
+        if refined is not None:
+            st = refined
+        elif st["rows"] is not None:                 # the first strip whole, after all
+            st = _strip(g, plate_u8, center, Rs, a0, r00, half, edge, chunk)
         C, cols = st["C"], st["cols"]
         bp = _band_profile(C, half, edge, 3.0 * mad)
         if bp is None:

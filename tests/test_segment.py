@@ -356,3 +356,20 @@ def test_median_rows_is_np_median(dtype):
         X[3, 0] = np.nan                                  # a NaN row stays NaN, as np.median's
         want, got = np.median(X, axis=1), _median_rows(X)
         assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True)
+
+
+@pytest.mark.parametrize("r0", [0.0, 40.0, 70.0])        # 70: the strip's sides leave the plate
+def test_strip_rows_equal_those_rows_of_the_whole_strip(r0):
+    from chladni_vision.segment import _strip, _strip_geometry
+
+    rng = np.random.default_rng(int(r0))
+    g = rng.normal(100, 10, (180, 190)).astype(np.float32)
+    c, R = (95.0, 90.0), 80.0
+    plate_u8 = plate_mask(g.shape, c, R).astype(np.uint8)
+    half, edge, chunk = _strip_geometry(R)
+    rows = np.r_[0:edge, half - 3 * edge:half + 3 * edge + 1, 2 * half + 1 - edge:2 * half + 1]
+    whole = _strip(g, plate_u8, c, R, 0.4, r0, half, edge, chunk)
+    part = _strip(g, plate_u8, c, R, 0.4, r0, half, edge, chunk, rows=rows)
+    assert whole["rows"] is None and np.array_equal(part["rows"], rows)
+    assert np.array_equal(part["cols"], whole["cols"])
+    assert np.array_equal(part["C"], whole["C"][rows])
