@@ -27,10 +27,13 @@ How (docs/analysis.md, "Segmentation"):
    background rides up on mounds that wide).
 
 Speed: statistics are percentiles of strided subsamples, streaks are found at half the work
-scale, and maps that are smooth anyway (texture damping, shapes) live on the half grid.
+scale, and maps that are smooth anyway (texture damping, shapes) live on the half grid. What
+depends on the geometry alone (plate masks, the Hough chord lengths, ring bins, polar cells) is
+cached: the pipeline's top views all share one size, centre and radius.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -164,14 +167,24 @@ def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
     surface through these values anyway)."""
     H, W = img.shape
     Hb, Wb = -(-H // b), -(-W // b)
-    pad = ((0, Hb * b - H), (0, Wb * b - W))
-    v = np.pad(valid, pad, constant_values=False)
-    x = np.pad(img, pad, mode="edge")
     st = 2 if b >= 12 else 1
     bs = -(-b // st)
-    v = v.reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
-    x = x.reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
-    x = np.where(v, x, np.float32(np.inf)).transpose(0, 2, 1, 3).reshape(Hb, Wb, bs * bs)
+    if b % st == 0:
+        # the samples are every st-th pixel: take them by slicing, not from a padded copy of the
+        # whole image (past the image's edge: not valid, as the padding was)
+        vs, xs = valid[::st, ::st], img[::st, ::st]
+        v = np.zeros((Hb * bs, Wb * bs), bool)
+        v[:vs.shape[0], :vs.shape[1]] = vs
+        x = np.full(v.shape, np.inf, np.result_type(img.dtype, np.float32))
+        np.copyto(x[:xs.shape[0], :xs.shape[1]], xs, where=vs)
+        v = v.reshape(Hb, bs, Wb, bs)
+        x = x.reshape(Hb, bs, Wb, bs)
+    else:
+        pad = ((0, Hb * b - H), (0, Wb * b - W))
+        v = np.pad(valid, pad, constant_values=False).reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
+        x = np.pad(img, pad, mode="edge").reshape(Hb, b, Wb, b)[:, ::st, :, ::st]
+        x = np.where(v, x, np.float32(np.inf))
+    x = x.transpose(0, 2, 1, 3).reshape(Hb, Wb, bs * bs)
     n = v.sum(axis=(1, 3))
     x.sort(axis=-1)
     out = []
@@ -244,6 +257,29 @@ def _fill_smooth_upsample(grid: np.ndarray, b: int, shape, smooth_blocks: float 
 def plate_mask(shape, center_px, radius_px, *, rim_margin: float = 0.015,
                bolt_radius_over_a: float | None = None) -> np.ndarray:
     """Bool mask of the analysed plate area: r < (1 - rim_margin) a and r > bolt radius."""
+    return _plate_mask_ro(tuple(int(v) for v in shape), tuple(float(v) for v in center_px),
+                          float(radius_px), float(rim_margin),
+                          None if bolt_radius_over_a is None else float(bolt_radius_over_a)).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
+    """plate_mask, cached and read-only: the pipeline's top views all share one geometry
+    (same size, centre and radius), so the masks are the same from photo to photo."""
+    m = _plate_mask(shape, center_px, radius_px, rim_margin, bolt_radius_over_a)
+    m.flags.writeable = False
+    return m
+
+
+@functools.lru_cache(maxsize=8)
+def _outside_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
+    """~_plate_mask_ro(...), cached and read-only."""
+    m = ~_plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a)
+    m.flags.writeable = False
+    return m
+
+
+def _plate_mask(shape, center_px, radius_px, rim_margin, bolt_radius_over_a) -> np.ndarray:
     H, W = shape
     cx, cy = center_px
     yy, xx = np.ogrid[:H, :W]
@@ -262,7 +298,8 @@ def _components_shape(mask: np.ndarray, min_area: int):
     the area-weighted 90th percentile half-width (px) of the mask's components."""
     import cv2
 
-    n, lab, st, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    m8 = mask.astype(np.uint8)
+    n, lab, st, _ = cv2.connectedComponentsWithStats(m8, connectivity=8)
     if n <= 1:
         return 0.0, 0.0, 0
     area = st[1:, cv2.CC_STAT_AREA].astype(float)
@@ -272,7 +309,7 @@ def _components_shape(mask: np.ndarray, min_area: int):
         return 0.0, 0.0, 0
     compact = area[keep] / side[keep] ** 2
     w = area[keep] / area[keep].sum()
-    dt = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+    dt = cv2.distanceTransform(m8, cv2.DIST_L2, 3)
     half_w = float(_pct(dt, mask, 90)) if mask.any() else 0.0
     return float((compact * w).sum()), half_w, int(keep.sum())
 
@@ -284,16 +321,25 @@ def _grain_highpass(g):
     return g - cv2.GaussianBlur(g, (0, 0), 1.2)
 
 
-def _texture_excess(g, scale, plate, sigma_d, hp=None):
+def _grain_energy_h(g, hp=None):
+    """The grain high-pass's energy averaged on the half grid (pyrDown: 2x2-area mean, no grain
+    energy lost); ``hp``: that high-pass if already at hand."""
+    import cv2
+
+    if hp is None:
+        hp = _grain_highpass(g)
+    return cv2.pyrDown(hp * hp)
+
+
+def _texture_excess(g, scale, plate, sigma_d, hp=None, e2=None):
     """Grain-scale texture (local RMS of the fine high-pass, relative to the light level) above
     the plate's own (30th percentile): grains make it, smooth light does not. Returned at half
     the work scale (pixel (i, j) is work pixel (2i, 2j)): it is a local RMS over >= 2 sigma_d,
     and it only steers a smooth damping factor."""
     import cv2
 
-    if hp is None:
-        hp = _grain_highpass(g)
-    e2 = cv2.pyrDown(hp * hp)                       # 2x2-area mean: no grain energy lost
+    if e2 is None:
+        e2 = _grain_energy_h(g, hp)
     tex = np.sqrt(np.clip(cv2.GaussianBlur(e2, (0, 0), max(0.5, np.sqrt(max(
         (2.0 * sigma_d) ** 2 - 1.0, 0.0)) / 2)), 0, None))
     h, w = tex.shape
@@ -310,9 +356,19 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
 
     ns, nt = S.shape
     nch = max(1, -(-nt // chunk))
-    Sp = np.pad(S, ((0, 0), (0, nch * chunk - nt)), mode="edge")
-    M = np.median(Sp.reshape(ns, nch, chunk), axis=2)
-    M = ndimage.median_filter(M, size=(1, min(n_chunks, nch)), mode="nearest")
+    Sp = np.empty((ns, nch * chunk), S.dtype)          # edge-padded to whole chunks
+    Sp[:, :nt] = S
+    Sp[:, nt:] = S[:, -1:]
+    X = np.sort(Sp.reshape(ns, nch, chunk), axis=2)  # short rows: sorting beats np.median
+    h = chunk // 2
+    M = X[..., h] if chunk % 2 else (X[..., h - 1] + X[..., h]) / 2    # = np.median, bit for bit
+    k = min(n_chunks, nch)
+    if k % 2:       # odd window: the middle of each sorted window (= median_filter, "nearest")
+        Mp = np.concatenate([np.repeat(M[:, :1], k // 2, 1), M, np.repeat(M[:, -1:], k // 2, 1)],
+                            axis=1)
+        M = np.sort(np.lib.stride_tricks.sliding_window_view(Mp, k, axis=1), axis=2)[..., k // 2]
+    else:
+        M = ndimage.median_filter(M, size=(1, k), mode="nearest")
     pos = np.clip((np.arange(nt) - 0.5 * (chunk - 1)) / chunk, 0, nch - 1)
     i0 = np.minimum(pos.astype(np.int64), max(nch - 2, 0))
     w = pos - i0
@@ -320,11 +376,13 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
     return M[:, i0] * (1 - w) + M[:, i1] * w
 
 
-def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk):
+def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk, rows=None):
     """Samples of ``g`` across (rows: s, -half..half) and along (cols: t) the line at angle ``a``
     (normal direction, rad) and offset ``r0`` (px from the centre), on the plate; with the
     running-median profile along the band above the straight baseline between the strip's
-    sides (``C``). None when less than half the chord is on the plate."""
+    sides (``C``). None when less than half the chord is on the plate. ``rows`` (sorted, the
+    first and last ``edge`` rows among them): ``C`` of those rows only (each row's profile is
+    its own), the same values as those rows of the whole strip's."""
     import cv2
 
     sft = np.arange(-half, half + 1.0)
@@ -338,20 +396,49 @@ def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk):
     cols = V[half - edge: half + edge + 1].all(axis=0)        # the band's core on the plate
     if cols.sum() < 0.5 * len(t):
         return None
-    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
     V = V[:, cols]
     # off the plate (a streak near the rim): the nearest sample on the plate along s
+    near = None
     if not V.all():
         idx = np.where(V, np.arange(len(sft))[:, None], -1)
         first = np.maximum.accumulate(idx, axis=0)
         idx2 = np.where(V, np.arange(len(sft))[:, None], len(sft))
         last = np.minimum.accumulate(idx2[::-1], axis=0)[::-1]
-        near = np.where(first >= 0, first, last)
-        S = np.take_along_axis(S, np.clip(near, 0, len(sft) - 1), axis=0)
+        near = np.clip(np.where(first >= 0, first, last), 0, len(sft) - 1)
+    if rows is not None:
+        # only these rows' samples (each taken where the whole strip's would be: remap is
+        # pointwise), and their profiles
+        mxc, myc = mx[:, cols], my[:, cols]
+        if near is not None:
+            mxc = np.take_along_axis(mxc, near[rows], axis=0)
+            myc = np.take_along_axis(myc, near[rows], axis=0)
+        else:
+            mxc, myc = mxc[rows], myc[rows]
+        S = cv2.remap(g, mxc, myc, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        P = _running_median_cols(S, chunk, 5)
+        lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
+        C = P - (lo_side[None, :] * (1 - frac[rows]) + hi_side[None, :] * frac[rows])
+        return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=rows)
+    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
+    if near is not None:
+        S = np.take_along_axis(S, near, axis=0)
     P = _running_median_cols(S, chunk, 5)
     lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
     C = P - (lo_side[None, :] * (1 - frac) + hi_side[None, :] * frac)
-    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft)
+    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=None)
+
+
+def _median_rows(X: np.ndarray) -> np.ndarray:
+    """np.median(X, axis=1), bit for bit, from one partition (np.median's own overhead is
+    several times the partition's on a strip of a few hundred columns)."""
+    n = X.shape[1]
+    h = n // 2
+    P = np.partition(X, h if n % 2 else [h - 1, h], axis=1)
+    out = P[:, h] if n % 2 else (P[:, h - 1] + P[:, h]) / 2
+    bad = np.isnan(X).any(axis=1)
+    if bad.any():
+        out = np.where(bad, np.nan, out)
+    return out
 
 
 def _band_profile(C, half, edge, min_top):
@@ -359,7 +446,7 @@ def _band_profile(C, half, edge, min_top):
     across, its height, the rows (lo, hi) above half height and the fraction of the chord
     where the band is seen (> 0.3 of its height); None when too faint or broader than the
     strip (glare, light)."""
-    prof = np.median(C, axis=1)
+    prof = _median_rows(C)
     j = int(np.argmax(prof[half - edge: half + edge + 1])) + half - edge
     top = float(prof[j])
     if top < min_top:
@@ -416,6 +503,21 @@ def _hough_peaks(acc, ang, dist, min_dist: int, min_angle: int, threshold: float
     return ang[kj], dist[ki]
 
 
+@functools.lru_cache(maxsize=4)
+def _hough_chords(shape, cx, cy, Rs):
+    """The plate's chord length (at least 1 px) along every line of ``hough_line``'s default
+    accumulator for an image of ``shape`` (rows: distance, cols: the 180 angles), and where it
+    is > 0.6 Rs; read-only and cached (a function of the geometry alone)."""
+    thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
+    off = int(np.ceil(np.sqrt(shape[0] * shape[0] + shape[1] * shape[1])))
+    dist = np.linspace(-off, off, 2 * off + 1)                      # as hough_line's
+    rho = dist[:, None] - (cx * np.cos(thetas) + cy * np.sin(thetas))[None, :]
+    chord = 2.0 * np.sqrt(np.clip(Rs * Rs - rho * rho, 0, None))
+    long_, chord1 = chord > 0.6 * Rs, np.maximum(chord, 1)
+    long_.flags.writeable = chord1.flags.writeable = False
+    return long_, chord1
+
+
 def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_bands: int = 4):
     """Candidate specular streaks on ``g`` (a reduced work image): (bands, hough_fill_max).
 
@@ -439,9 +541,8 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     thetas = np.linspace(-np.pi / 2, np.pi / 2, 180, endpoint=False)
     acc, ang, dist = hough_line(cand, thetas)
     cx, cy = center
-    rho = dist[:, None] - (cx * np.cos(ang) + cy * np.sin(ang))[None, :]
-    chord = 2.0 * np.sqrt(np.clip(Rs * Rs - rho * rho, 0, None))
-    fill = np.where(chord > 0.6 * Rs, acc / np.maximum(chord, 1), 0.0)
+    long_, chord1 = _hough_chords(g.shape, float(cx), float(cy), float(Rs))
+    fill = np.divide(acc, chord1, out=np.zeros(acc.shape), where=long_)
     if not (fill >= 0.5).any():
         return [], float(fill.max())
     pa, pd = _hough_peaks(fill, ang, dist, max(3, int(0.06 * Rs)), 6, 0.5, max_bands)
@@ -452,11 +553,16 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     g = np.ascontiguousarray(g, np.float32)
     plate_u8 = plate.astype(np.uint8)
     half, edge, chunk = _strip_geometry(Rs)
-    yy, xx = np.ogrid[:H, :W]
+    cand_y, cand_x = np.nonzero(cand)
+    ri = np.arange(2 * half + 1)
+    rows_first = np.flatnonzero((np.abs(ri - half) <= 3 * edge) | (ri < edge)
+                                | (ri > 2 * half - edge))
     bands = []
     for a, d in zip(pa, pd):
         r0 = d - (cx * np.cos(a) + cy * np.sin(a))
-        st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk)
+        a0, r00 = a, r0
+        # (this first strip serves the centroid: its core and the sides its baseline needs)
+        st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk, rows=rows_first)
         if st is None:
             continue
         # The Hough bin is 1 deg and 1 px: refine the line on the band's centroid along it
@@ -464,7 +570,7 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         C, sft = st["C"], st["sft"]
         tc = st["t"][st["cols"]]
         core = np.abs(sft) <= 3 * edge
-        w_ = np.clip(C[core], 0, None)
+        w_ = np.clip(C[core if st["rows"] is None else core[st["rows"]]], 0, None)
         w_ = np.clip(w_ - 0.5 * w_.max(axis=0, keepdims=True), 0, None)
         with np.errstate(invalid="ignore", divide="ignore"):
             cen = (w_ * sft[core][:, None]).sum(axis=0) / w_.sum(axis=0)
@@ -472,16 +578,24 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         if okc.sum() > 20:
             slope, icpt = np.polyfit(tc[okc], cen[okc], 1)
             a, r0 = a + np.arctan(slope), r0 + icpt
-            st = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk) or st
+            refined = _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk)
+        else:
+            refined = None
+        if refined is not None:
+            st = refined
+        elif st["rows"] is not None:                 # the first strip whole, after all
+            st = _strip(g, plate_u8, center, Rs, a0, r00, half, edge, chunk)
         C, cols = st["C"], st["cols"]
         bp = _band_profile(C, half, edge, 3.0 * mad)
         if bp is None:
             continue
         j, top, lo_, hi_, cov = bp
-        Xs = cv2.remap(excess, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
-        Rs_ = cv2.remap(rel, st["mx"], st["my"], cv2.INTER_LINEAR)[lo_:hi_ + 1][:, cols]
+        mxb, myb = st["mx"][lo_:hi_ + 1], st["my"][lo_:hi_ + 1]       # the band's rows only
+        Xs = cv2.remap(excess, mxb, myb, cv2.INTER_LINEAR)[:, cols]
+        Rs_ = cv2.remap(rel, mxb, myb, cv2.INTER_LINEAR)[:, cols]
         ratio = float(np.median(Xs) / max(np.median(Rs_), 1e-9))
-        sd = (xx - cx) * st["nx"] + (yy - cy) * st["ny"] - r0
+        # (only the candidate pixels: the reference below is taken there)
+        sd = (cand_x - cx) * st["nx"] + (cand_y - cy) * st["ny"] - r0
         off_band = ~((sd > lo_ - half - edge) & (sd < hi_ - half + edge))
         bands.append(dict(angle_deg=float(np.rad2deg(a)), offset_over_a=float((r0 + j - half) / Rs),
                           width_over_a=float((hi_ - lo_ + 1) / Rs), contrast=top, cover=cov,
@@ -489,12 +603,13 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     if not bands:
         return [], float(fill.max())
     # reference: the texture ratio of the bright candidates off every band (sand, if bright)
-    off = cand.copy()
+    off = np.ones(cand_y.size, bool)
     for b in bands:
         off &= b.pop("_off")
-    ref_pix = off if sand_brighter else plate & (r < 2 * med - thr)
+    ref_pix = (cand_y[off], cand_x[off]) if sand_brighter else plate & (r < 2 * med - thr)
+    n_ref = ref_pix[0].size if sand_brighter else int(ref_pix.sum())
     rest = float(np.percentile(excess[ref_pix] / np.maximum(rel[ref_pix], 1e-9), 70)) \
-        if ref_pix.sum() > 50 else 0.0
+        if n_ref > 50 else 0.0
     for b in bands:
         # Smooth: far less texture for its contrast than the sand has (or, when the sand shows
         # no texture to compare with, hardly any texture at all). A band through the centre is
@@ -512,8 +627,8 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     return bands, float(fill.max())
 
 
-def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None,
-              max_bands: int = 4):
+def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None, e2h=None,
+              gh=None, max_bands: int = 4):
     """Remove specular streaks (reflected tube lights, a window edge) from the work image ``g``.
 
     A streak is a long, straight, bright band across the plate, smooth (no grain texture) and
@@ -523,13 +638,15 @@ def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None,
     wide and hundreds of px long, and this is most of the cost); a smooth band's running-median
     profile across it is then taken at the work scale and subtracted, so the sand that crosses it
     survives and the plate beside it is not mistaken for dark sand.
-    ``ref_h``: the plate's smooth light level on the half grid. Returns the corrected image
+    ``ref_h``: the plate's smooth light level on the half grid; ``gh``, ``e2h``: ``pyrDown(g)``
+    and the grain energy on the half grid, if at hand. Returns the corrected image
     (or ``g`` itself).
     """
     import cv2
 
     # pyrDown: half size, pixel (x, y) -> (x / 2, y / 2), smoothed before decimation
-    gh = cv2.pyrDown(np.ascontiguousarray(g, np.float32))
+    if gh is None:
+        gh = cv2.pyrDown(np.ascontiguousarray(g, np.float32))
     ph = plate[::2, ::2]
     hh = min(gh.shape[0], ph.shape[0], ref_h.shape[0])
     wh = min(gh.shape[1], ph.shape[1], ref_h.shape[1])
@@ -539,8 +656,8 @@ def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None,
         above the plate's own, and the low-pass contrast ``r``. The high-pass is taken at the
         work scale (grains are 1-2 px there; at half scale a brushed or rubber texture looks
         like grain), its energy then averaged on the half grid."""
-        h_ = _grain_highpass(g) if hp is None else hp
-        e2 = cv2.GaussianBlur(cv2.pyrDown(h_ * h_), (0, 0), 0.87)[:hh, :wh]
+        e2 = cv2.GaussianBlur(_grain_energy_h(g, hp) if e2h is None else e2h, (0, 0),
+                              0.87)[:hh, :wh]
         lvl = np.abs(lp) + 1e-6
         tex = np.sqrt(np.clip(e2, 0, None)) / lvl
         t_plate = float(_pct(tex, ph[:hh, :wh], 30))
@@ -620,7 +737,7 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     import cv2
 
     h, w = excess_h.shape
-    dh = dens[:2 * h:2, :2 * w:2]
+    dh = np.ascontiguousarray(dens[:2 * h:2, :2 * w:2])    # (used 6 times: one compact copy)
     ph = plate[:2 * h:2, :2 * w:2]
     hi = float(_pct(dh, ph, 99.5, 2))
     cand = ph & (dh > 0.2 * hi)
@@ -631,12 +748,19 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     details["texture_ratio"] = rho
     if rho <= 1e-3:
         return dens
-    f = np.clip((ratio / rho - 0.15) / 0.25, 0.0, 1.0)
+    f = ratio / rho
+    f -= 0.15
+    f /= 0.25
+    np.clip(f, 0.0, 1.0, out=f)
     # Faint density (noise level) is not judged: its ratio is meaningless.
-    dp = dh[ph]
+    # (its median and MAD from every second half-grid pixel: ~20 000 values, 4x less to sort)
+    dp = dh[::2, ::2][ph[::2, ::2]]
+    if dp.size < 50:
+        dp = dh[ph]
     med = float(np.median(dp))
     mad = 1.4826 * float(np.median(np.abs(dp - med)))
-    f = np.where(dh > med + 3.0 * mad, f, 1.0).astype(np.float32)
+    np.copyto(f, 1.0, where=~(dh > med + 3.0 * mad))
+    f = f.astype(np.float32, copy=False)
     details["smooth_fraction"] = float(np.mean(f[cand] < 0.5))
     if details["smooth_fraction"] == 0.0 and f.min() >= 1.0:
         return dens
@@ -651,10 +775,28 @@ def _suppress_smooth_highlights(dens, excess_h, plate, sigma_d, details):
     if f.shape != dens.shape:
         f = np.pad(f, ((0, max(0, H - f.shape[0])), (0, max(0, W - f.shape[1]))),
                    mode="edge")[:H, :W]
-    return dens * f
+    return np.multiply(dens, f, out=f)
 
 
-def _polarity_features(dens, plate, center, Rs) -> dict:
+def _polar_valid(plate, c, Rs):
+    """The cells of _polarity_features's polar grid that lie wholly on the plate."""
+    import cv2
+
+    flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+    V = cv2.warpPolar(plate.astype(np.float32), (100, 360), c, Rs, flags) > 0.5
+    return V.reshape(72, 5, 50, 2).all(axis=(1, 3))
+
+
+@functools.lru_cache(maxsize=8)
+def _polar_valid_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a):
+    """_polar_valid of a plate_mask (a function of the geometry alone: cached, read-only)."""
+    V = _polar_valid(_plate_mask_ro(shape, center_px, radius_px, rim_margin, bolt_radius_over_a),
+                     center_px, radius_px)
+    V.flags.writeable = False
+    return V
+
+
+def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
     """Polar statistics of the sand that tell nodal lines from antinodal mounds.
 
     On a coarse polar grid (5 deg x 0.02 a, 0.12..0.94 a): ``angular_fraction``, the share of
@@ -670,9 +812,8 @@ def _polarity_features(dens, plate, center, Rs) -> dict:
     flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
     c = (float(center[0]), float(center[1]))
     P = cv2.warpPolar(np.ascontiguousarray(dens, np.float32), (100, 360), c, Rs, flags)
-    V = cv2.warpPolar(plate.astype(np.float32), (100, 360), c, Rs, flags) > 0.5
     P = P.reshape(72, 5, 50, 2).mean(axis=(1, 3))
-    V = V.reshape(72, 5, 50, 2).all(axis=(1, 3))
+    V = _polar_valid(plate, c, Rs) if valid is None else valid
     r = (np.arange(50) + 0.5) / 50
     cols = (r > 0.12) & (r < 0.94) & V.all(axis=0)
     out = {"angular_fraction": 0.0, "ray_continuity": 1.0, "centre_ratio": 0.0}
@@ -684,8 +825,7 @@ def _polarity_features(dens, plate, center, Rs) -> dict:
         return out
     out["angular_fraction"] = float(((Q.mean(axis=1) - Q.mean()) ** 2).sum() * Q.shape[1] / tot)
     Qs = uniform_filter1d(Q, 3, axis=0, mode="wrap")
-    lo = np.percentile(Qs, 15, axis=1)
-    hi = np.percentile(Qs, 90, axis=1)
+    lo, hi = np.percentile(Qs, [15, 90], axis=1)       # (one partition for both)
     w = Qs.mean(axis=1) ** 2
     out["ray_continuity"] = float((w * lo / np.maximum(hi, 1e-9)).sum() / max(w.sum(), 1e-12))
     centre = V[:, :3]
@@ -729,20 +869,29 @@ def _ring_duty(dens, plate, center, R, step: float = 0.005):
     return float(np.median(pr["widths"]) / np.median(np.diff(pk))), int(len(pk))
 
 
-def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
-    """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
-    H, W = dens.shape
+@functools.lru_cache(maxsize=4)
+def _rim_bins(shape, center, R, r0, r1, step):
+    """The ring bins of _rim_profile (a function of the geometry alone: cached, read-only)."""
+    H, W = shape
     # rows/cols of the annulus only, every second one (a ring 0.005 a wide still holds hundreds)
     y0, y1 = max(0, int(center[1] - r1 * R)), min(H, int(center[1] + r1 * R) + 2)
     x0, x1 = max(0, int(center[0] - r1 * R)), min(W, int(center[0] + r1 * R) + 2)
-    dens = dens[y0:y1:2, x0:x1:2]
     yy, xx = np.ogrid[y0:y1:2, x0:x1:2]
     r = np.hypot((xx - center[0]).astype(np.float32), (yy - center[1]).astype(np.float32)) / R
     sel = (r >= r0) & (r < r1)
     k = ((r[sel] - r0) / step).astype(np.int64)
     nb = int(round((r1 - r0) / step))
     cnt = np.bincount(k, minlength=nb)[:nb]
-    tot = np.bincount(k, weights=dens[sel], minlength=nb)[:nb]
+    for a in (sel, k, cnt):
+        a.flags.writeable = False
+    return (slice(y0, y1, 2), slice(x0, x1, 2)), sel, k, cnt, nb
+
+
+def _rim_profile(dens, center, R, r0: float = 0.80, r1: float = 0.995, step: float = 0.005):
+    """(2, N): radius over a and mean density in thin rings from r0 to r1 (work scale)."""
+    win, sel, k, cnt, nb = _rim_bins(dens.shape, (float(center[0]), float(center[1])), float(R),
+                                     r0, r1, step)
+    tot = np.bincount(k, weights=dens[win][sel], minlength=nb)[:nb]
     with np.errstate(invalid="ignore", divide="ignore"):
         prof = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
     return np.vstack([r0 + (np.arange(nb) + 0.5) * step, prof])
@@ -774,7 +923,7 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         raise ValueError(f"bolt_radius_over_a: must be in [0, 0.5), got {bolt_radius_over_a!r}")
     H, W = img.shape[:2]
     # the colour axis from the plate only (0.9 a: not the rim's edge)
-    grey = to_grey(img, plate_mask(img.shape[:2], (cx, cy), R, rim_margin=0.1)
+    grey = to_grey(img, _plate_mask_ro(img.shape[:2], (cx, cy), R, 0.1, None)
                    if img.ndim == 3 else None)
 
     # --- working scale
@@ -787,12 +936,12 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         g, sx, sy = grey, 1.0, 1.0
     cxs, cys = (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
     Rs = R * 0.5 * (sx + sy)
-    plate_full = plate_mask((H, W), (cx, cy), R, rim_margin=rim_margin,
-                            bolt_radius_over_a=bolt_radius_over_a)
-    plate = plate_mask(g.shape, (cxs, cys), Rs, rim_margin=rim_margin,
-                       bolt_radius_over_a=bolt_radius_over_a)
+    bolt = None if bolt_radius_over_a is None else float(bolt_radius_over_a)
+    plate_full = _plate_mask_ro((H, W), (cx, cy), R, float(rim_margin), bolt)
+    plate = _plate_mask_ro(g.shape, (cxs, cys), Rs, float(rim_margin), bolt)
     details: dict = {"work_scale": float(0.5 * (sx + sy)), "work_radius_px": float(Rs)}
-    n_plate = int(plate.sum())
+    geo = (g.shape, (cxs, cys), Rs, float(rim_margin), bolt)     # the work-scale plate's key
+    n_plate = int(np.count_nonzero(plate))
     if n_plate < 200:
         return _empty(H, W, plate_full, "the plate area is too small to analyse", details)
 
@@ -802,13 +951,15 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     med_h = _fill_smooth_upsample(med, b, g.shape, step=2)
     fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
     sub = plate[::2, ::2]
-    res0 = (fine[::2, ::2] - med_h)[::2, ::2][sub[::2, ::2]]     # every 4th pixel
+    res0 = (fine[::4, ::4] - med_h[::2, ::2])[sub[::2, ::2]]     # every 4th pixel
     p = np.percentile(res0, [0.5, 50.0, 99.5])
     tail_skew = float((p[2] + p[0] - 2 * p[1]) / max(p[2] - p[0], 1e-9))
     # Grains are small dots: at grain scale they skew the high-pass toward their side, while
     # glare, streaks, light gradients (smooth) and brushed or rubber textures (symmetric) do not.
     # (sampled on the half grid: a 2-px blur of g there is pyrDown's ~1 px and 0.87 more)
-    hp = (g[::2, ::2] - cv2.GaussianBlur(cv2.pyrDown(g), (0, 0), 0.87))[::2, ::2][sub[::2, ::2]]
+    g = np.ascontiguousarray(g, np.float32)
+    gh = cv2.pyrDown(g)                  # (the streak search works on this half-size copy too)
+    hp = (g[::4, ::4] - cv2.GaussianBlur(gh, (0, 0), 0.87)[::2, ::2])[sub[::2, ::2]]
     q = np.percentile(hp, [0.5, 50.0, 99.5])
     grain_skew = float((q[2] + q[0] - 2 * q[1]) / max(q[2] - q[0], 1e-9))
     if sand_brighter is None:
@@ -821,11 +972,11 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     medf = np.where(np.isfinite(med), med, np.nanmedian(med))
     ref_h = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape,
                                   step=2)
-    hp_g = _grain_highpass(g)
-    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, hp=hp_g)
+    e2_g = _grain_energy_h(g)       # (shared by the streak and the highlight texture tests)
+    g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, e2h=e2_g, gh=gh)
     if g2 is not g:
-        hp_g = None
         g = g2.astype(np.float32)
+        e2_g = _grain_energy_h(g)
         lo, med, hi = _block_percentiles(g, plate, b, (0.15, 0.5, 0.85))
         fine = cv2.GaussianBlur(g, (0, 0), max(0.8, 0.003 * Rs))
     sign = 1.0 if sand_brighter else -1.0
@@ -835,26 +986,31 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         background: (dens, floor, top, contrast, noise)."""
         # --- residual relative to the light level
         level = float(_pct(bg, plate, 50, 4))
-        scale = np.maximum(bg, 0.0) + 0.5 * abs(level) + 1e-6
-        resid = sign * (fine - bg) / scale
+        scale = np.maximum(bg, 0.0)
+        scale += 0.5 * abs(level)
+        scale += 1e-6
+        resid = fine - bg if sign > 0 else bg - fine        # (in place: these are big maps)
+        resid /= scale
         # Noise floor from the side of the histogram that has no sand.
         rp = resid[::3, ::3][plate[::3, ::3]]
-        q10, q30 = (float(v) for v in np.percentile(rp, [10, 30]))   # floats: keep float32 maps
+        # (floats: keep float32 maps; the median too, from the same partition)
+        q10, q30, q50 = (float(v) for v in np.percentile(rp, [10, 30, 50]))
         noise = max(float(q30 - q10) / 0.77, 1e-6)  # (z30 - z10) of a normal = 0.77 sigma
         details["noise_rel"] = noise
 
         # --- density: blurred positive residual, normalised by its high percentile
-        grains = np.clip(resid - q30, 0, None)
+        grains = resid - q30
+        np.clip(grains, 0, None, out=grains)
         frac_grain = float(np.mean(rp - q30 > 4 * noise))
         sigma_d = 0.006 * Rs if frac_grain > 0.03 else 0.010 * Rs   # sparse grains need more blur
         dens = cv2.GaussianBlur(grains, (0, 0), sigma_d)
-        excess = _texture_excess(g, scale, plate, sigma_d, hp=hp_g)
+        excess = _texture_excess(g, scale, plate, sigma_d, e2=e2_g)
         dens = _suppress_smooth_highlights(dens, excess, plate, sigma_d, details)
         floor, top = (float(v) for v in _pct(dens, plate, [20, 99.5]))
         details.update(frac_grain=frac_grain, sigma_density_px=float(sigma_d / s), density_top=top)
         # Sand lies on one side of the background; noise, texture and JPEG on both. The mirror
         # image of the density (the other side) is what no sand looks like.
-        med = float(np.median(rp))
+        med = q50
         # (at half scale: a ratio of high percentiles of blurred maps)
         rh, ph = resid[::2, ::2], plate[::2, ::2]
         mirror = cv2.GaussianBlur(np.clip(med - rh, 0, None), (0, 0), 0.5 * sigma_d)
@@ -867,14 +1023,16 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         """Normalised density (0 off the plate), Otsu threshold and mask."""
         from skimage.filters import threshold_otsu
 
-        dens = np.clip((dens - floor) / max(top - floor, 1e-9), 0.0, 1.0).astype(np.float32)
+        dens = (dens - floor).astype(np.float32, copy=False)
+        dens /= max(top - floor, 1e-9)
+        np.clip(dens, 0.0, 1.0, out=dens)
         # Sand against the rim (clamped edges) lies in the rim margin: keep its radial profile.
         details["rim_profile"] = _rim_profile(dens, (cxs, cys), Rs)
-        dens[~plate] = 0.0
+        np.copyto(dens, 0.0, where=_outside_ro(*geo))
         # --- mask: Otsu on the density, kept within sane bounds
         t = float(np.clip(threshold_otsu(dens[::2, ::2][plate[::2, ::2]]), 0.15, 0.6))
         details["threshold"] = t
-        return dens, t, (dens > t) & plate
+        return dens, t, dens > t                   # (t > 0: on the plate only)
 
     for variant in ("median", "minmax"):
         # A few blocks can be all sand (dense bands, mounds). First such blocks (outliers toward
@@ -904,11 +1062,12 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     # (on the half grid: areas and widths of mounds and lines >= 0.01 a, 3 px there)
     compact, half_w, n_comp = _components_shape(mask[::2, ::2], max(1, min_area // 4))
     half_w *= 2.0
-    coverage = float(mask.sum() / n_plate)
+    n_mask = int(np.count_nonzero(mask))
+    coverage = float(n_mask / n_plate)
     width_over_a = 2.0 * half_w / Rs
     details.update(compactness=compact, width_over_a=width_over_a, n_components=n_comp)
     if particles is None:
-        feats = _polarity_features(dens, plate, (cxs, cys), Rs)
+        feats = _polarity_features(dens, plate, (cxs, cys), Rs, valid=_polar_valid_ro(*geo))
         details.update(feats)
         # Physics first (the nodal set is diameters through the centre plus circles):
         # - an angular pattern (m >= 1): heavy sand runs along the diameters from the centre
@@ -953,23 +1112,26 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         d2, f2, t2, c2, _ = density_for(bg)
         if t2 > 0 and c2 >= 1.3:
             dens, t, mask = finish(d2, f2, t2)
-            coverage = float(mask.sum() / n_plate)
+            n_mask = int(np.count_nonzero(mask))
+            coverage = float(n_mask / n_plate)
             details["background"] = "envelope"
 
     # --- back to the top view's size
     if s < 1.0:
         dens_full = cv2.resize(dens, (W, H), interpolation=cv2.INTER_LINEAR)
-        dens_full[~plate_full] = 0.0
+        np.copyto(dens_full, 0.0, where=_outside_ro((H, W), (cx, cy), R, float(rim_margin), bolt))
     else:
         dens_full = dens
-    mask_full = (dens_full > t) & plate_full
-    ok = bool(mask.sum() >= min_area)
+    # (t > 0: zero density is off the plate; at s = 1 the work plate is the full one up to
+    # rounding of the centre)
+    mask_full = dens_full > t if s < 1.0 else (dens_full > t) & plate_full
+    ok = bool(n_mask >= min_area)
     return SandMask(ok=ok, reason=None if ok else "no sand found on the plate",
-                    density=dens_full, mask=mask_full, plate_mask=plate_full, particles=particles,
-                    coverage=coverage, details=details)
+                    density=dens_full, mask=mask_full, plate_mask=plate_full.copy(),
+                    particles=particles, coverage=coverage, details=details)
 
 
 def _empty(H, W, plate_full, reason, details, *, wants_color: bool = False) -> SandMask:
     return SandMask(ok=False, reason=reason, density=np.zeros((H, W), np.float32),
-                    mask=np.zeros((H, W), bool), plate_mask=plate_full, particles="nodes",
+                    mask=np.zeros((H, W), bool), plate_mask=plate_full.copy(), particles="nodes",
                     coverage=0.0, details=details, status="no_pattern", wants_color=wants_color)
