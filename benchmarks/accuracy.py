@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import functools
 import math
 import os
 import shutil
@@ -36,6 +37,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -174,7 +176,14 @@ def analyse_case(case: dict) -> dict:
                                      "particles", "error")}
     keep["timings_ms"] = (res.get("details") or {}).get("timings_ms")
     keep["seconds"] = time.perf_counter() - t0
-    return {**case, "result": keep}
+    # Legibility of the photo, from the photo and its truth only (never the analysis's output).
+    t1 = time.perf_counter()
+    try:
+        with open(case["truth"], encoding="utf-8") as fh:
+            vis = visibility(case["photo"], json.load(fh))
+    except Exception as exc:  # noqa: BLE001 - a measure of the photo must not stop the benchmark
+        vis = Visibility(None, None, reason=f"{type(exc).__name__}: {exc}")
+    return {**case, "result": keep, "visibility": vis, "visibility_ms": 1000 * (time.perf_counter() - t1)}
 
 
 def analyse_all(cases, workers: int) -> list[dict]:
@@ -195,6 +204,170 @@ def analyse_all(cases, workers: int) -> list[dict]:
                     C.eprint(f"  analysed {i + 1} of {len(cases)}")
     C.eprint(f"analysed {len(cases)} photos in {time.perf_counter() - t0:.0f} s ({workers} workers)")
     return out
+
+
+# ------------------------------------------------------------------------------ visibility
+
+VIS_GRID = 256        # top-view side (px) over the plate's diameter: 1 px = a / 128
+VIS_R_RANGE = (0.05, 0.94)  # centre (lines converge) and rim (edge, frame) left out
+VIS_BG_SIGMA = 0.08   # background (light gradient, vignetting) scale, over a
+VIS_LEGIBLE = 3.0     # d' at and above which a person reads the pattern (docs/benchmarks.md)
+VIS_EDGES = [0.0, 1.5, 3.0, 6.0, math.inf]
+
+
+@dataclass(frozen=True)
+class Visibility:
+    """Contrast-to-noise of the truth pattern in a photo; falsy (d_prime None) with a reason."""
+    d_prime: float | None          # best colour axis, unsigned
+    d_prime_grey: float | None     # grey, signed: > 0 when the sand is brighter than the plate
+    n_on: int = 0
+    n_off: int = 0
+    reason: str = ""
+
+    def __bool__(self) -> bool:
+        return self.d_prime is not None
+
+
+@functools.lru_cache(maxsize=256)
+def _radial_table(model, m, n, hub_ratio, nu=0.3, size=2049):
+    """(mode, r, R(r)) on [0, 1]; cached: the same modes come back photo after photo."""
+    from chladni_vision import physics
+
+    kw = {} if model in physics.MEMBRANE_MODELS else {"nu": nu}
+    if hub_ratio is not None:
+        kw["hub_ratio"] = hub_ratio
+    mode = physics.get_mode(model, int(m), int(n), **kw)
+    rr = np.linspace(0.0, 1.0, size)
+    return mode, rr, physics.radial_shape(mode, rr)
+
+
+def truth_masks(truth: dict, grid: int = VIS_GRID) -> tuple[np.ndarray, np.ndarray] | None:
+    """(on, off) boolean masks of the top view (grid x grid over [-a, a]^2, plate frame axes)
+    where the truth mode's sand lies and where it does not: heavy sand within 0.4 line widths
+    of a nodal line / farther than 1.5 widths; powder where the lobe-normalised |u| > 0.85 /
+    < 0.5. None for superpositions and non-circular plates (no single template)."""
+    sc = truth["scene"]
+    if not truth.get("single_mode", True) or truth["plate"].get("shape", "circle") != "circle":
+        return None
+    mode, rr, R = _radial_table(truth["model"], truth["m"], truth["n"], sc.get("hub_ratio"), sc.get("nu", 0.3))
+    c = (np.arange(grid) + 0.5) / grid * 2 - 1
+    X, Y = np.meshgrid(c, c)
+    r = np.hypot(X, Y)
+    th = np.arctan2(Y, X) - math.radians(sc.get("phi_deg") or 0.0)
+    m = int(truth["m"])
+    cm, sm = np.cos(m * th), np.sin(m * th)
+    lo, hi = VIS_R_RANGE
+    inner = max(lo, (sc.get("hub_ratio") or 0.0) + 0.03,
+                ((sc.get("look") or {}).get("bolt_mm") or 0.0) / truth["plate"]["radius_mm"] + 0.03)
+    keep = (r >= inner) & (r <= hi)
+    rc = np.minimum(r, 1.0)
+    if sc["sand"]["particles"] == "antinodes":
+        # Powder gathers at every antinode: each lobe of R (between nodal circles) peaks at 1.
+        edges = np.concatenate([[0.0], mode.circle_radii_over_a, [1.0 + 1e-9]])
+        lobe = np.clip(np.searchsorted(edges, rr, side="right") - 1, 0, len(edges) - 2)
+        peak = np.maximum(np.array([np.abs(R[lobe == k]).max(initial=0.0) for k in range(len(edges) - 1)]), 1e-6)
+        A = np.abs(np.interp(rc, rr, R / peak[lobe]) * cm)
+        return keep & (A > 0.85), keep & (A < 0.5)
+    dR = np.gradient(R, rr)
+    Rv, dRv = np.interp(rc, rr, R), np.interp(rc, rr, dR)
+    grad = np.hypot(dRv * cm, m * Rv * sm / np.maximum(r, 1e-3))
+    d = np.abs(Rv * cm) / np.maximum(grad, 1e-9)  # distance to the nearest nodal line, over a
+    w = float(sc["sand"]["line_width_over_a"])
+    return keep & (d < 0.4 * w), keep & (d > 1.5 * w)
+
+
+def _plate_to_image(truth: dict, pts_mm: np.ndarray) -> np.ndarray:
+    """Plate points (mm, z = 0) to photo px: through the lens (distortion) when the truth has the
+    pose and camera, else through the undistorted homography H_img_from_plate."""
+    import cv2
+
+    pose, cam = truth.get("camera_pose"), (truth.get("scene") or {}).get("camera")
+    if pose and cam:
+        p3 = np.column_stack([pts_mm, np.zeros(len(pts_mm))]).astype(np.float64)
+        out, _ = cv2.projectPoints(p3, np.asarray(pose["rvec"], float), np.asarray(pose["t_cam_from_plate_mm"], float),
+                                   np.asarray(cam["camera_matrix"], float), np.asarray(cam["dist_coeffs"], float))
+        return out.reshape(-1, 2)
+    H = np.asarray(truth["H_img_from_plate"], float)
+    return cv2.perspectiveTransform(pts_mm.reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
+
+
+def _robust_d(p_on: np.ndarray, p_off: np.ndarray, floor: float) -> float:
+    """(mean on - median off) / (1.4826 MAD off): the mean on, so sparse grains count by their
+    share of a line; the median and MAD off, so stray grains do not inflate the noise. ``floor``
+    (8-bit quantisation, 1 / sqrt(12) of a level) keeps a clipped, flat plate from dividing by 0."""
+    med = float(np.median(p_off))
+    mad = 1.4826 * float(np.median(np.abs(p_off - med)))
+    return (float(p_on.mean()) - med) / math.hypot(mad, floor)
+
+
+def top_view(photo_path: str, truth: dict, grid: int = VIS_GRID) -> np.ndarray | None:
+    """The photo as a BGR float32 top view, grid x grid over [-a, a]^2 in the plate frame, through
+    the truth pose and lens; None when the photo cannot be read."""
+    import cv2
+
+    a = float(truth["plate"]["radius_mm"])
+    # Decode at a reduced size when the plate is much larger than the top view (cheap, and the
+    # decoder's own averaging is the area filter the top view needs).
+    px_per_cell = float(truth.get("px_per_mm_at_center") or 1.0) * 2 * a / grid
+    red = next((k for k in (8, 4, 2) if px_per_cell >= 0.8 * k), 1)
+    flag = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+            8: cv2.IMREAD_REDUCED_COLOR_8}[red]
+    img = cv2.imread(str(photo_path), flag)
+    if img is None:
+        return None
+    f = px_per_cell / red
+    if f > 1.2:  # still larger: average it down to about one top-view cell per pixel
+        img = cv2.resize(img, None, fx=1 / f, fy=1 / f, interpolation=cv2.INTER_AREA)
+    # The lens map is smooth: project the centres of a 4x coarser grid and resize (OpenCV's
+    # half-pixel convention makes that an exact bilinear interpolation between them).
+    gc = grid // 4
+    c = ((np.arange(gc) + 0.5) / gc * 2 - 1) * a
+    X, Y = np.meshgrid(c, c)
+    uv = _plate_to_image(truth, np.column_stack([X.ravel(), Y.ravel()]))
+    size = ((truth.get("scene") or {}).get("camera") or {}).get("image_size") \
+        or [img.shape[1] * red, img.shape[0] * red]
+    uv = (uv + 0.5) * np.array([img.shape[1] / size[0], img.shape[0] / size[1]]) - 0.5  # to the decoded size
+    mx, my = (cv2.resize(uv[:, k].reshape(gc, gc).astype(np.float32), (grid, grid), interpolation=cv2.INTER_LINEAR)
+              for k in (0, 1))
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float32)
+
+
+def visibility(photo_path: str, truth: dict, grid: int = VIS_GRID) -> Visibility:
+    """How legible the truth pattern is in the photo, from the photo and its truth only.
+
+    The photo is viewed as a top view (truth pose and lens) with the plate 2 a = grid px across,
+    the large-scale light (a blur of the off-pattern pixels, scale VIS_BG_SIGMA a) removed, and
+    d' = (mean on - median off) / robust std off of the pixels on and off the truth pattern,
+    along grey and along the colour axis that separates them best (Fisher's, from the off
+    pixels' covariance)."""
+    import cv2
+
+    masks = truth_masks(truth, grid)
+    if masks is None:
+        return Visibility(None, None, reason="no single-mode template (superposition or non-circular plate)")
+    on, off = masks
+    if on.sum() < 50 or off.sum() < 50:
+        return Visibility(None, None, int(on.sum()), int(off.sum()),
+                          reason="too few template pixels (no interior nodal line, e.g. a clamped (0, 1))")
+    top = top_view(photo_path, truth, grid)
+    if top is None:
+        return Visibility(None, None, reason=f"cannot read {photo_path}")
+    grey = cv2.cvtColor(top, cv2.COLOR_BGR2GRAY)[..., None]
+    stack = np.concatenate([top, grey], axis=2)
+    # Background from the off pixels only (normalised convolution), so the sand does not lift it.
+    s = VIS_BG_SIGMA * grid / 2
+    wt = off.astype(np.float32)
+    den = cv2.GaussianBlur(wt, (0, 0), s)
+    bg = cv2.GaussianBlur(stack * wt[..., None], (0, 0), s) / np.maximum(den, 1e-6)[..., None]
+    res = stack - bg
+    r_on, r_off = res[on].astype(np.float64), res[off].astype(np.float64)
+    d_grey = _robust_d(r_on[:, 3], r_off[:, 3], 12 ** -0.5)
+    col_on, col_off = r_on[:, :3], r_off[:, :3]
+    delta = col_on.mean(axis=0) - np.median(col_off, axis=0)
+    cov = np.cov(col_off, rowvar=False) + 1e-3 * np.eye(3)
+    w = np.linalg.solve(cov, delta)
+    d_col = abs(_robust_d(col_on @ w, col_off @ w, 12 ** -0.5 * float(np.abs(w).sum()))) if np.any(w) else 0.0
+    return Visibility(max(d_col, abs(d_grey)), d_grey, int(on.sum()), int(off.sum()))
 
 
 # ------------------------------------------------------------------------------ scoring
@@ -252,6 +425,10 @@ def score_case(c: dict) -> dict:
                 "rect_method": (r.get("rectification") or {}).get("method"), "error": r.get("error")})
     # The answer's (m, n) in the truth model's convention: its m, and the interior circles its
     # own model's (m, n) implies (a clamped membrane's (2,3) is a plate's (2,2): same pattern).
+    vis = c.get("visibility")
+    rec["visibility"] = vis.d_prime if vis else None
+    rec["visibility_grey"] = vis.d_prime_grey if vis else None
+    rec["visibility_ms"] = round(c.get("visibility_ms") or 0.0, 1)
     rec["exact"] = (ok and r.get("m") == t["m"]
                     and implied_circles(r.get("model"), r.get("m"), r.get("n")) == t["nodal_circles"])
     rec["label"] = ok and (r.get("model"), r.get("m"), r.get("n")) == (t["model"], t["m"], t["n"])
@@ -571,13 +748,63 @@ def build_report(records, args, machine, elapsed) -> tuple[str, dict]:
                   C.md_table(["truth", "answer", "count"],
                              [[f"{mo} ({m},{n})", f"{gmo} ({gm},{gn})", k]
                               for (mo, m, n, gmo, gm, gn), k in confusions.most_common(12)])]
+    lines += visibility_section(single, groups, thr)
     lines += ["## Pictures", "", "![accuracy against conditions](accuracy_vs_conditions.png)", "",
               "![confusion](confusion.png)", ""]
     summary = {"suite": args.suite_label, "command": cmd.strip(), "machine": machine, "elapsed_s": round(elapsed, 1),
                "photos": len(records), "confidence_threshold": thr, "targets": tg, "groups": stats,
                "conditions": {name: s for name, s in cond},
-               "superpositions_confident_ok": conf_ok_sup, "superpositions": len(sup)}
+               "superpositions_confident_ok": conf_ok_sup, "superpositions": len(sup),
+               "visibility_legible_threshold": VIS_LEGIBLE,
+               "by_visibility": {name: summarise(sel, thr) for name, sel in visibility_rows(single)},
+               "legible_groups": {g: summarise([r for r in single if (g == "all single modes" or r["group"] == g)
+                                                and r["visibility"] is not None and r["visibility"] >= VIS_LEGIBLE],
+                                               thr) for g in ["all single modes"] + list(groups)}}
     return "\n".join(lines), summary
+
+
+def _vis_bin_name(lo, hi) -> str:
+    return f"d' {lo:g}-{hi:g}" if math.isfinite(hi) else f"d' >= {lo:g}"
+
+
+def visibility_rows(single) -> list[tuple[str, list]]:
+    """Single-mode photos by visibility bin (VIS_EDGES), then those without a measure."""
+    rows = [(_vis_bin_name(lo, hi), [r for r in single if r["visibility"] is not None and lo <= r["visibility"] < hi])
+            for lo, hi in zip(VIS_EDGES[:-1], VIS_EDGES[1:])]
+    rows.append(("no measure (no interior line)", [r for r in single if r["visibility"] is None]))
+    return [(n, sel) for n, sel in rows if sel]
+
+
+def visibility_section(single, groups, thr) -> list[str]:
+    """The exact rate by legibility, and each issue-4 group over its legible photos only (an extra
+    view: the headline targets above stay over all photos)."""
+    if not single:
+        return []
+    rows = [(name, summarise(sel, thr)) for name, sel in visibility_rows(single)]
+    body = []
+    for g in ["all single modes"] + list(groups):
+        sel = [r for r in single if g == "all single modes" or r["group"] == g]
+        if not sel:
+            continue
+        leg = [r for r in sel if r["visibility"] is not None and r["visibility"] >= VIS_LEGIBLE]
+        s_all, s_leg = summarise(sel, thr), summarise(leg, thr)
+        body.append([g, s_all["n"], C.fmt(s_all["exact"], 1, pct=True), s_leg.get("n", 0),
+                     C.fmt(s_leg.get("exact"), 1, pct=True) if leg else "-",
+                     C.fmt(s_leg.get("counts"), 1, pct=True) if leg else "-",
+                     f"{s_leg.get('confident_wrong', 0)} of {s_leg.get('wrong', 0)}",
+                     len(sel) - len(leg)])
+    ms = [r["visibility_ms"] for r in single if r.get("visibility_ms")]
+    return ["## By visibility (single-mode photos)", "",
+            "`d'`: contrast-to-noise of the truth pattern in the photo, from the photo and its truth only "
+            "(top view through the truth pose and lens, plate 256 px across, large-scale light removed; "
+            "(mean on the truth pattern - median off it) / robust std off it, on grey or the best colour "
+            "axis). Below 1.5 a person sees no pattern; 1.5-3 faint or partial; at 3 and above most are "
+            f"readable (docs/benchmarks.md). Median cost {C.fmt(C.median(ms), 0)} ms per photo.", "",
+            group_table(rows),
+            f"Issue-4 groups over the legible photos only (d' >= {VIS_LEGIBLE:g}): **an extra view; the "
+            "targets above stay over all photos**. Superpositions have no single template and are left out.", "",
+            C.md_table(["group", "N all", "exact % all", f"N d' >= {VIS_LEGIBLE:g}", "exact % legible",
+                        "counts % legible", "confident wrong legible", "not legible or unmeasured"], body)]
 
 
 def _rounded(v, nd: int = 5):

@@ -25,6 +25,7 @@ def _load(name):
     try:
         spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
         mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod  # dataclasses look their module up there
         spec.loader.exec_module(mod)
         return mod
     finally:
@@ -84,6 +85,12 @@ def test_accuracy_tiny_outputs_parse_and_agree(tiny_runs):
         data = (d / name).read_bytes()
         assert data[:8] == PNG and len(data) < 150_000
     assert 1 <= len(list((d / "worst").glob("*.jpg"))) <= 2
+    # Visibility: one per case (None only with no single template), the legible rows from the cases.
+    assert "## By visibility" in md and "exact % legible" in md
+    assert all("visibility" in c for c in cases)
+    assert any(c["visibility"] is not None and c["visibility"] > 0 for c in cases)
+    leg = [c for c in single if c["visibility"] is not None and c["visibility"] >= summary["visibility_legible_threshold"]]
+    assert summary["legible_groups"]["all single modes"]["n"] == len(leg)
 
 
 def test_speed_tiny_json_parses_and_ratios_are_consistent(tiny_runs):
@@ -132,3 +139,108 @@ def test_wilson_interval_and_percentiles():
     assert 0.89 < lo < 0.90 and hi == pytest.approx(0.9965, abs=1e-3)
     assert common.wilson_interval(0, 10)[0] == 0.0
     assert common.percentile([], 50) is None and common.percentile([None, 2.0, 4.0], 50) == 3.0
+
+
+# ------------------------------------------------------------------------------ visibility
+
+A_MM, CX = 100.0, 227.5  # plate radius; centre px: top-view cells land on whole photo pixels
+
+
+def _truth(model="clamped-membrane", m=2, n=2, phi=20.0, particles="nodes", width=0.04):
+    s = 128 / A_MM  # px per mm: the top view (256 px over 2 a) samples the photo 1:1
+    return {"single_mode": True, "model": model, "m": m, "n": n, "px_per_mm_at_center": s,
+            "plate": {"shape": "circle", "radius_mm": A_MM},
+            "H_img_from_plate": [[s, 0.0, CX], [0.0, s, CX], [0.0, 0.0, 1.0]],
+            "scene": {"phi_deg": phi, "nu": 0.3, "hub_ratio": None, "look": {}, "camera": {"image_size": [456, 456]},
+                      "sand": {"particles": particles, "line_width_over_a": width}}}
+
+
+def _photo(tmp_path, sand_bgr, plate_bgr=(100, 100, 100), noise=4.0, phi=20.0, width=0.04, seed=1):
+    """A clamped membrane's (2, 2) drawn by hand: diameters at phi + 45 and phi + 135 deg, the
+    interior circle at j_21 / j_22 = 0.6101 a; Gaussian noise per channel, saved as PNG."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    img = np.zeros((456, 456, 3), np.float64) + plate_bgr
+    mask = np.zeros((456, 456), np.uint8)
+    a_px, t = 128.0, max(1, round(width * 128))
+    c = (round(CX * 16), round(CX * 16))  # cv2 shift=4: sub-pixel centre
+    cv2.circle(mask, c, round(0.6101 * a_px * 16), 1, t, cv2.LINE_8, 4)
+    for ang in (phi + 45, phi + 135):
+        d = np.array([math.cos(math.radians(ang)), math.sin(math.radians(ang))]) * a_px * 16
+        cv2.line(mask, tuple(np.round(np.array(c) - d).astype(int)), tuple(np.round(np.array(c) + d).astype(int)),
+                 1, t, cv2.LINE_8, 4)
+    img[mask > 0] = sand_bgr
+    img += rng.normal(0.0, noise, img.shape)
+    path = tmp_path / f"p{seed}.png"
+    cv2.imwrite(str(path), np.clip(np.round(img), 0, 255).astype(np.uint8))
+    return str(path)
+
+
+def test_visibility_is_the_contrast_over_the_noise_in_grey(tmp_path):
+    acc = _load("accuracy")
+    # +30 levels on each channel over independent noise of 4: grey's noise is 4 |(0.299, 0.587,
+    # 0.114)| = 2.67, the best colour axis (1, 1, 1) / sqrt(3) sees 30 sqrt(3) / 4.
+    grey_sd = 4 * math.hypot(0.299, 0.587, 0.114)
+    bright = acc.visibility(_photo(tmp_path, (130, 130, 130)), _truth())
+    assert bright and bright.d_prime_grey == pytest.approx(30 / grey_sd, abs=0.8)
+    assert bright.d_prime == pytest.approx(30 * math.sqrt(3) / 4, abs=1.0)
+    dark = acc.visibility(_photo(tmp_path, (70, 70, 70), seed=2), _truth())
+    assert dark.d_prime_grey == pytest.approx(-30 / grey_sd, abs=0.8)
+    assert dark.d_prime == pytest.approx(30 * math.sqrt(3) / 4, abs=1.0)
+    blank = acc.visibility(_photo(tmp_path, (100, 100, 100), seed=3), _truth())
+    assert abs(blank.d_prime) < 0.5 and abs(blank.d_prime_grey) < 0.5
+    # The same photo against another mode's template (lines elsewhere) reads far lower.
+    wrong = acc.visibility(_photo(tmp_path, (130, 130, 130)), _truth(m=3, n=1))
+    assert wrong.d_prime < 0.4 * bright.d_prime
+
+
+def test_visibility_finds_iso_luminant_colour_sand(tmp_path):
+    acc = _load("accuracy")
+    # Blue-ish sand of the plate's grey level: grey sees nothing, the best colour axis does.
+    v = acc.visibility(_photo(tmp_path, (140, 100, 100 - 40 * 0.114 / 0.299)), _truth())
+    assert abs(v.d_prime_grey) < 1.0
+    assert v.d_prime == pytest.approx(math.hypot(40, 40 * 0.114 / 0.299) / 4, abs=1.0)
+
+
+def test_visibility_masks_follow_the_physics():
+    import numpy as np
+
+    acc = _load("accuracy")
+    c = (np.arange(256) + 0.5) / 256 * 2 - 1
+    X, Y = np.meshgrid(c, c)
+    # Powder on a clamped membrane's (1, 1): the lobe at phi = 30 deg peaks at r = j'_11 / j_11 = 1.8412 / 3.8317 a.
+    on, off = acc.truth_masks(_truth(m=1, n=1, phi=30.0, particles="antinodes"))
+    lobe = on & (X * math.cos(math.radians(30)) + Y * math.sin(math.radians(30)) > 0)
+    assert np.hypot(X[lobe], Y[lobe]).mean() == pytest.approx(1.8412 / 3.8317, abs=0.03)
+    assert math.degrees(math.atan2(Y[lobe].mean(), X[lobe].mean())) == pytest.approx(30.0, abs=1.0)
+    assert not (on & off).any()
+    # Heavy sand: on within 0.4 line widths of the (2, 2) lines, never near the antinode at phi.
+    on, off = acc.truth_masks(_truth(phi=20.0, width=0.04))
+    r = np.hypot(X, Y)
+    circle = np.abs(r - 0.6101) < 0.004
+    assert on[circle & (r > 0.1)].mean() > 0.9
+    antinode = (np.abs(r - 0.3) < 0.01) & (np.abs(np.degrees(np.arctan2(Y, X)) - 20.0) < 3)
+    assert off[antinode].all()
+    assert acc.truth_masks({**_truth(), "single_mode": False}) is None
+
+
+def test_plate_to_image_through_the_lens_matches_the_homography_without_distortion():
+    import cv2
+    import numpy as np
+
+    acc = _load("accuracy")
+    K = np.array([[1400.0, 0, 960], [0, 1400.0, 640], [0, 0, 1]])
+    rvec, t = np.array([0.3, -0.2, 0.5]), np.array([10.0, -5.0, 600.0])
+    Rm = cv2.Rodrigues(rvec)[0]
+    H = K @ np.column_stack([Rm[:, 0], Rm[:, 1], t])
+    pts = np.array([[0.0, 0.0], [100.0, -50.0], [-120.0, 80.0]])
+    pose = {"rvec": rvec.tolist(), "t_cam_from_plate_mm": t.tolist()}
+    cam = {"camera_matrix": K.tolist(), "dist_coeffs": [0.0] * 5, "image_size": [1920, 1280]}
+    lens = acc._plate_to_image({"camera_pose": pose, "scene": {"camera": cam}}, pts)
+    homog = acc._plate_to_image({"H_img_from_plate": (H / H[2, 2]).tolist(), "scene": {}}, pts)
+    assert np.abs(lens - homog).max() < 1e-6
+    barrel = acc._plate_to_image({"camera_pose": pose, "scene": {"camera": {**cam, "dist_coeffs": [-0.2, 0, 0, 0, 0]}}},
+                                 pts)
+    assert np.abs(barrel - homog).max() > 1.0  # the lens path does apply the distortion
