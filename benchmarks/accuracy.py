@@ -23,7 +23,9 @@ radii error over a (when the circle count is right); diameter angle error in deg
 measured diameter against the nearest true one modulo 180 (the m-fold symmetry), only when
 rectified by markers (the rim alone fixes no orientation); plate centre error (px, photo frame)
 and radius error (%); confident wrong answers: a wrong (m, n) whose confidence is at least the
-5th percentile of the right answers' confidences (issue 4 wants none).
+5th percentile of the right answers' confidences (issue 4 wants none); visibility d' of the
+truth pattern in each photo, from the photo and its truth only, with the exact rate by
+visibility and over the legible photos (d' >= VIS_LEGIBLE) as an extra view beside the targets.
 """
 from __future__ import annotations
 
@@ -348,7 +350,7 @@ def visibility(photo_path: str, truth: dict, grid: int = VIS_GRID) -> Visibility
     on, off = masks
     if on.sum() < 50 or off.sum() < 50:
         return Visibility(None, None, int(on.sum()), int(off.sum()),
-                          reason="too few template pixels (no interior nodal line, e.g. a clamped (0, 1))")
+                          reason="too few template pixels (no nodal line or antinode inside 0.94 a)")
     top = top_view(photo_path, truth, grid)
     if top is None:
         return Visibility(None, None, reason=f"cannot read {photo_path}")
@@ -696,7 +698,7 @@ def draw_worst(cases_by_stem, worst, out_dir: Path) -> list[str]:
         banner = np.full((34, img.shape[1], 3), 255, np.uint8)
         txt = (f"truth {r['model']} ({r['m']},{r['n']})  got {r['status']} {r['got_model']} "
                f"({r['got_m']},{r['got_n']}) conf {r['confidence']:.2f}  tilt {r['tilt_deg']:.0f}  "
-               f"noise {r['noise']:.1f}  {'markers' if r['markers'] else 'rim'}")
+               f"noise {r['noise']:.1f}  {'markers' if r['markers'] else 'rim'}  d' {C.fmt(r.get('visibility'), 1)}")
         cv2.putText(banner, txt, (6, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         name = f"{i:02d}_{r['stem']}.jpg"
         ok, buf = cv2.imencode(".jpg", np.vstack([banner, img]), [cv2.IMWRITE_JPEG_QUALITY, 75])
@@ -771,7 +773,7 @@ def visibility_rows(single) -> list[tuple[str, list]]:
     """Single-mode photos by visibility bin (VIS_EDGES), then those without a measure."""
     rows = [(_vis_bin_name(lo, hi), [r for r in single if r["visibility"] is not None and lo <= r["visibility"] < hi])
             for lo, hi in zip(VIS_EDGES[:-1], VIS_EDGES[1:])]
-    rows.append(("no measure (no interior line)", [r for r in single if r["visibility"] is None]))
+    rows.append(("no measure (no line inside 0.94 a)", [r for r in single if r["visibility"] is None]))
     return [(n, sel) for n, sel in rows if sel]
 
 

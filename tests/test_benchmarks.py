@@ -89,7 +89,8 @@ def test_accuracy_tiny_outputs_parse_and_agree(tiny_runs):
     assert "## By visibility" in md and "exact % legible" in md
     assert all("visibility" in c for c in cases)
     assert any(c["visibility"] is not None and c["visibility"] > 0 for c in cases)
-    leg = [c for c in single if c["visibility"] is not None and c["visibility"] >= summary["visibility_legible_threshold"]]
+    thr = summary["visibility_legible_threshold"]
+    leg = [c for c in single if c["visibility"] is not None and c["visibility"] >= thr]
     assert summary["legible_groups"]["all single modes"]["n"] == len(leg)
 
 
