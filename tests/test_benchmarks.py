@@ -245,3 +245,20 @@ def test_plate_to_image_through_the_lens_matches_the_homography_without_distorti
     barrel = acc._plate_to_image({"camera_pose": pose, "scene": {"camera": {**cam, "dist_coeffs": [-0.2, 0, 0, 0, 0]}}},
                                  pts)
     assert np.abs(barrel - homog).max() > 1.0  # the lens path does apply the distortion
+
+
+def test_visibility_discounts_large_scale_light_and_flat_plates(tmp_path):
+    import cv2
+    import numpy as np
+
+    acc = _load("accuracy")
+    plain = acc.visibility(_photo(tmp_path, (130, 130, 130)), _truth())
+    # A light gradient of 60 levels across the plate (vignetting, a lamp to one side) is not noise.
+    p = _photo(tmp_path, (130, 130, 130))
+    img = cv2.imread(p).astype(np.float64) + np.linspace(-30, 30, 456)[None, :, None]
+    cv2.imwrite(p, np.clip(np.round(img), 0, 255).astype(np.uint8))
+    lit = acc.visibility(p, _truth())
+    assert lit.d_prime_grey == pytest.approx(plain.d_prime_grey, rel=0.15)
+    # A noiseless plate: the 8-bit quantisation (1 / sqrt(12) of a level) is the noise floor.
+    flat = acc.visibility(_photo(tmp_path, (130, 130, 130), noise=0.0, seed=5), _truth())
+    assert flat.d_prime_grey == pytest.approx(30 * math.sqrt(12), rel=0.1)
