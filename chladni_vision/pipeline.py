@@ -232,7 +232,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         focal_px = _exif_focal_px(photo, grey.shape[1::-1])
         if focal_px is not None:
             res.details["focal_px_exif"] = round(float(focal_px), 1)
-    st.rect = _rectify(rectify, grey, st.rig, st.camera, focal_px)
+    # The colour photo only when the grey rim search fails (a plate as bright as its table).
+    st.rect = _rectify(rectify, grey, st.rig, st.camera, focal_px, colour=lambda: _rim_colour(photo, st.photo))
     lap("rectify", t0)
     rect = st.rect
     res.rectification = rect.summary()
@@ -467,10 +468,22 @@ def _exif_focal_px(path, size):
     return f if f is not None and f > 0 else None
 
 
-def _rectify(rectify, grey, rig, camera, focal_px):
+def _rectify(rectify, grey, rig, camera, focal_px, colour=None):
     if focal_px is None:
-        return rectify(grey, rig=rig, camera=camera)
-    return rectify(grey, rig=rig, camera=camera, focal_px=focal_px)
+        return rectify(grey, rig=rig, camera=camera, colour=colour)
+    return rectify(grey, rig=rig, camera=camera, focal_px=focal_px, colour=colour)
+
+
+def _rim_colour(photo, ph):
+    """The BGR photo for the rim's colour search, or None (a grey array)."""
+    if ph.is_color:
+        return ph.image
+    if isinstance(photo, (str, os.PathLike)):
+        from .io import read_photo
+
+        c = read_photo(photo, color=True)
+        return c.image if c.is_color else None
+    return None
 
 
 def ring_cue(grey, rect):

@@ -432,3 +432,49 @@ def test_the_plate_not_the_cleanest_circle_on_the_table():
     assert fit and fit.details["border_fit"] < 0.75
     xc, yc, a, b, _ = fit.ellipse
     assert math.hypot(xc - 560, yc - 450) < 1.0 and abs(a - 330) < 1.5 and abs(b - 330) < 1.5
+
+
+def _iso_luminant_plate(seed=0):
+    """A red-brown disc on a grey table of the same grey level (BT.601 weights): no grey rim."""
+    rng = np.random.default_rng(seed)
+    img = np.empty((600, 800, 3), np.float32)
+    img[:] = (128, 128, 128)                                  # table, BGR
+    plate = np.zeros((600, 800), np.uint8)
+    cv2.ellipse(plate, ((410.0, 290.0), (2 * 250.0, 2 * 215.0), 20.0), 255, -1, lineType=cv2.LINE_AA)
+    a = plate.astype(np.float32)[..., None] / 255.0
+    img = img * (1 - a) + np.array([83.0, 100.0, 200.0], np.float32) * a   # grey 128.0 too
+    img = cv2.GaussianBlur(img, (0, 0), 1.2) + rng.normal(0, 2.0, img.shape)
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+
+
+def test_rim_in_colour_when_grey_sees_none():
+    """A plate as bright as its table in grey is found in its colour, and only the grey search's
+    failure pays for it (the loader is called then, not before)."""
+    from chladni_vision.rectify import find_rim, rectify_rim
+
+    bgr = _iso_luminant_plate()
+    grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    assert not find_rim(grey)
+    calls = []
+
+    def loader():
+        calls.append(1)
+        return bgr
+
+    rect = rectify_rim(grey, None, radius_mm=150.0, colour=loader)
+    assert rect, rect.reason
+    assert calls == [1] and rect.details["rim_search"] == "colour"
+    xc, yc, a, b, th = rect.rim_ellipse_px
+    assert math.hypot(xc - 410.0, yc - 290.0) < 1.0 and abs(a - 250.0) < 1.5 and abs(b - 215.0) < 1.5
+    assert rectify(grey, {"plate": {"shape": "circle", "radius_mm": 150.0}}, colour=bgr)
+    # A photo whose grey shows the rim never calls the loader.
+    calls.clear()
+    bright = grey.copy()
+    bright[cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1] > 60] = 60
+    assert rectify_rim(bright, None, colour=loader) and calls == []
+    # Neutral grey everywhere: no colour to find a rim in, still falsy with the grey reason.
+    neutral = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+    rect = rectify_rim(grey, None, colour=neutral)
+    assert not rect and rect.reason.startswith("not circular")
+    with pytest.raises(ValueError):
+        rectify_rim(grey, None, colour=bgr[:100])

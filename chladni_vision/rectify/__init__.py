@@ -13,12 +13,12 @@ from .tags import TagDetections, detect_tags, rectify_markers
 from .topview import TopView, top_view
 
 __all__ = ["Rectification", "TagDetections", "TopView", "detect_tags", "rectify_markers", "rectify_rim",
-           "find_rim", "RimFit", "rectify", "top_view", "undistort_px", "distort_px", "as_grey8",
+           "find_rim", "find_rim_colour", "RimFit", "rectify", "top_view", "undistort_px", "distort_px", "as_grey8",
            "focal_px_from_exif"]
 
 
 def __getattr__(name):
-    if name in ("rectify_rim", "find_rim", "RimFit"):
+    if name in ("rectify_rim", "find_rim", "find_rim_colour", "RimFit"):
         from . import rim
 
         return getattr(rim, name)
@@ -29,12 +29,14 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def rectify(grey, rig=None, camera=None, *, focal_px: float | None = None) -> Rectification:
+def rectify(grey, rig=None, camera=None, *, focal_px: float | None = None, colour=None) -> Rectification:
     """Markers when the rig has them (falling back to the rim when too few are seen), else the rim.
 
     ``rig`` and ``camera`` may be paths, dicts or loaded objects. ``focal_px``: this photo's
     focal length in px when there is no camera file (e.g. ``focal_px_from_exif(path,
-    grey.shape[1::-1])``); used by the rim path only.
+    grey.shape[1::-1])``); used by the rim path only. ``colour``: the photo in BGR or a
+    zero-argument callable returning it (or None); the rim path looks at it only when the grey
+    rim search fails (a plate as bright as its surroundings), so a loader costs nothing otherwise.
     """
     from ..formats import load_camera, load_rig
 
@@ -49,7 +51,8 @@ def rectify(grey, rig=None, camera=None, *, focal_px: float | None = None) -> Re
             if rect:
                 return rect
             from .rim import rectify_rim
-            fallback = rectify_rim(grey, camera, radius_mm=radius_mm, focal_px=focal_px) if rig.plate.shape == "circle" else None
+            fallback = rectify_rim(grey, camera, radius_mm=radius_mm, focal_px=focal_px,
+                                   colour=colour) if rig.plate.shape == "circle" else None
             if fallback:
                 fallback.details["markers_failed"] = rect.reason
                 return fallback
@@ -61,4 +64,4 @@ def rectify(grey, rig=None, camera=None, *, focal_px: float | None = None) -> Re
                                  "a non-circular plate needs markers")
     from .rim import rectify_rim
 
-    return rectify_rim(grey, camera, radius_mm=radius_mm, focal_px=focal_px)
+    return rectify_rim(grey, camera, radius_mm=radius_mm, focal_px=focal_px, colour=colour)

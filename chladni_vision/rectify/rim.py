@@ -1120,9 +1120,50 @@ def _affine_h(ellipse_u) -> np.ndarray:
     return A
 
 
+def _chroma_views(colour):
+    """Grey-like views of a BGR photo's colour alone, for plates as bright as their surroundings
+    (green paint on a green mat, black steel on a dark green mat): CIELAB (a, b) projected on
+    its dominant direction (from a sparse sample), then the chroma |(a, b)|, each stretched over
+    its 1-99 % range so that find_rim's grey-level thresholds apply."""
+    import cv2
+
+    img = np.asarray(colour)
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    lab = cv2.cvtColor(img, cv2.COLOR_BGR2LAB)
+    ab = lab[..., 1:].astype(np.float32) - 128.0
+    sub = ab[::17, ::17].reshape(-1, 2)
+    direction = np.linalg.eigh(np.cov(sub.T))[1][:, -1]
+    for ch in (ab @ direction.astype(np.float32), np.hypot(ab[..., 0], ab[..., 1])):
+        lo, hi = np.percentile(ch[::7, ::7], [1.0, 99.0])
+        if hi - lo < 2.0:          # no colour to speak of (a grey plate on a grey bench)
+            continue
+        yield np.clip((ch - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+
+
+def find_rim_colour(colour, *, seed: int = 0, grey_fit: RimFit | None = None) -> RimFit:
+    """find_rim on the colour-only views of a BGR photo (``_chroma_views``): the first credible
+    rim, with ``details["rim_search"] = "colour"``, else a falsy RimFit (``grey_fit``'s reason
+    when given). ``grey_fit``: the failed grey search; its reduced grey copy is kept for the
+    pose's symmetry vote (the sand pattern reads in grey)."""
+    img = np.asarray(colour)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"colour must be a BGR image (H, W, 3), got shape {img.shape}")
+    for view in _chroma_views(img):
+        fit = find_rim(view, seed=seed)
+        if fit:
+            fit.details["rim_search"] = "colour"
+            if grey_fit is not None and grey_fit.reduced is not None:
+                fit.reduced, fit.reduced_scale = grey_fit.reduced, grey_fit.reduced_scale
+            return fit
+    if grey_fit is not None:
+        return grey_fit
+    return RimFit(False, "not circular: no circular plate rim found in colour")
+
+
 def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = None, hint=None, *,
                 rim: RimFit | None = None, seed: int = 0, focal_px: float | None = None,
-                model: str = "auto") -> Rectification:
+                model: str = "auto", colour=None) -> Rectification:
     """Rectify the plate plane from its rim alone.
 
     ``radius_mm``: the plate radius; without it the plate frame is in plate radii
@@ -1138,7 +1179,9 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     centre may be off, from the rim fit and, without a camera, from the focal length's range
     (0.8-1.2 x the long side when assumed, +-5 % when given or estimated), given the pose
     choice; ``pose_ambiguous`` / ``alternative_center_shift`` say whether the other solution of
-    the conic is also possible.
+    the conic is also possible. ``colour``: the photo in BGR, or a zero-argument callable that
+    returns it (or None), looked at only when the grey search finds no rim
+    (``find_rim_colour``; ``details["rim_search"] == "colour"``).
     """
     if model not in ("auto", "pinhole", "affine"):
         raise ValueError(f"model must be 'auto', 'pinhole' or 'affine', got {model!r}")
@@ -1149,6 +1192,13 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     cam = camera_for(camera, (w, h))
     if rim is None:
         rim = find_rim(g, hint=hint, seed=seed)
+        if not rim and colour is not None:
+            # Grey found no rim: the plate may differ from its surroundings in colour only.
+            img = colour() if callable(colour) else colour
+            if img is not None:
+                if np.asarray(img).shape[:2] != g.shape:
+                    raise ValueError(f"colour is {np.asarray(img).shape[:2]}, the grey photo {g.shape}")
+                rim = find_rim_colour(img, seed=seed, grey_fit=rim)
     if not rim:
         return failed("rim", rim.reason, **rim.details)
     pts_u = undistort_px(rim.points_px[rim.inliers], cam)
