@@ -207,8 +207,29 @@ def test_rim_with_sand_piled_on_a_clamped_edge(model, tilt, n_grains, with_camer
     assert "ring_outer_px" not in rect.details
     c_err, r_err = _errors(r, rect)
     assert c_err < (1.0 if with_camera else 1.5) and abs(r_err) < 0.5        # mm, % (targets)
-    # The reported uncertainty covers the error (without a camera: the focal range).
-    assert rect.details["centre_uncertainty_mm"] >= (c_err if not with_camera else 0.0)
+    # The reported uncertainty covers the error (without a camera: the focal range), within 2x.
+    assert 2.0 * rect.details["centre_uncertainty_mm"] >= c_err
+
+
+@pytest.mark.slow
+def test_centre_uncertainty_covers_an_edge_biased_over_arcs():
+    """tests/test_pipeline.py's rim-only scene: a clamped plate (2, 2) at 15 deg, sand heaped on
+    its rim on one side, the edge face's lip and the shadow on the other. The edge is off by
+    4-7 px over whole arcs, which the ellipse absorbs (residual 1.5 px): the centre is ~2.3 mm
+    off, and the reported uncertainty (0.15 mm from the residual alone) must cover it."""
+    cam = synthetic.default_camera((1600, 1200), dist=(-0.04, 0.0, 0.0, 0.0, 0.0))
+    sc = synthetic.Scene(model="clamped-plate", m=2, n=2, phi_deg=17.0, rig=synthetic.default_rig(150.0, n_tags=0),
+                         camera=cam, pose=synthetic.Pose(tilt_deg=15.0, tilt_azimuth_deg=30.0, roll_deg=8.0),
+                         sand=synthetic.Sand(n_grains=40000, line_width_over_a=0.03),
+                         degrade=synthetic.Degradations(noise=1.0))
+    r = synthetic.render(sc, seed=0)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect, rect.reason
+    c_err, _ = _errors(r, rect)
+    unc = rect.details["centre_uncertainty_mm"]
+    assert c_err > 1.0                          # the case this test is about (mm)
+    assert c_err <= 2.0 * unc and unc < 3.0 * c_err
+    assert rect.details["centre_uncertainty_arcs"] > 0.5 * c_err
 
 
 def test_given_focal_length_and_uncertainty():

@@ -1312,10 +1312,63 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
                 focal_term = max(focal_term, float(np.hypot(*apply_h(H, cf)[0])))
         details["centre_uncertainty_focal"] = focal_term
     details["centre_uncertainty_tilt"] = tilt_term
-    focal_term = math.hypot(focal_term, tilt_term)
+    # Edge errors along whole arcs (sand heaped on the rim, a shadow, a bevel) move the centre
+    # far more than independent noise would: the spread over sector-wise refits says how much.
+    # Edge errors that follow the rim over whole arcs (sand heaped on part of it, a one-sided
+    # shadow, the plate's edge face) are absorbed by the ellipse, not seen in its residual:
+    # taken as low harmonics as large as the residual, grown as the traced share shrinks.
+    sens = _low_harmonic_sensitivity(pts_u, K, H, None if details.get("frontal") else sol["normal"])
+    inl_frac = float(np.mean(rim.inliers)) if rim.inliers is not None and len(rim.inliers) else 1.0
+    arc_term = sens * (rim.residual_px or 0.0) / max(inl_frac, 0.25)
+    details["centre_uncertainty_arcs"] = arc_term
+    focal_term = math.hypot(focal_term, tilt_term, arc_term)
     rect = _rim_rectification(H, cam, rim, radius_mm, details)
     _uncertainty(rect, rim, scale, focal_term)
     return rect
+
+
+def _low_harmonic_sensitivity(pts_u, K, H, normal):
+    """How far the plate centre moves (plate units of H: undistorted px -> plate) per px of a
+    rim edge error that follows the rim's first two harmonics (an edge pushed out on one side, or
+    on two opposite sides: sand heaped on part of the rim, a one-sided shadow or light, a
+    bevel): the four perturbations cos/sin(phi), cos/sin(2 phi) of 1 px along the radius, each
+    refitted with its pose (the conic's solution nearest ``normal``; frontal when None), their
+    centre shifts added in quadrature. The ellipse fit absorbs such errors whole, so the
+    residual does not show them; the pose amplifies them with the tilt. 0.0 when it cannot be
+    computed."""
+    C = fit_conic(pts_u)
+    e = None if C is None else ellipse_from_conic(C)
+    if e is None:
+        return 0.0
+    d = pts_u - np.array(e[:2])
+    r = np.hypot(d[:, 0], d[:, 1])
+    if np.any(r < 1e-9):
+        return 0.0
+    unit = d / r[:, None]
+    phi = np.arctan2(d[:, 1], d[:, 0])
+
+    def centre(q):
+        if normal is None:
+            Hk = _h_with_normal(np.array([0.0, 0.0, 1.0]), K, q)
+        else:
+            Ck = fit_conic(q)
+            poses = [] if Ck is None else circle_poses(Ck, K)
+            if not poses:
+                return None
+            Hk = max(poses, key=lambda o: float(o["normal"] @ normal))["H_circle_from_img"]
+        return apply_h(H, apply_h(np.linalg.inv(Hk), [[0.0, 0.0]]))[0]
+
+    c0 = centre(pts_u)
+    if c0 is None:
+        return 0.0
+    total = 0.0
+    for k in (1, 2):
+        for f in (np.cos, np.sin):
+            ck = centre(pts_u + unit * f(k * phi)[:, None])
+            if ck is None:
+                return 0.0
+            total += float(np.sum((ck - c0) ** 2))
+    return math.sqrt(total)
 
 
 def _rim_rectification(H, cam, rim, radius_mm, details):
