@@ -75,10 +75,14 @@ def test_square_plates_are_not_circular(real_dir):
         pytest.skip("square-plate photos not available")
     for p in files:
         grey = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        colour = cv2.imread(str(p), cv2.IMREAD_COLOR)
         fit = find_rim(grey)
         assert not fit and fit.reason.startswith("not circular"), p.name
         rect = rectify(grey)
         assert not rect and rect.method == "rim" and "not circular" in rect.reason
+        # Nor in colour (searched because grey failed): no false rim from the colour views.
+        rect = rectify(grey, colour=colour)
+        assert not rect and "not circular" in rect.reason
 
 
 def test_square_plate_rig_needs_markers():
