@@ -1120,9 +1120,50 @@ def _affine_h(ellipse_u) -> np.ndarray:
     return A
 
 
+def _chroma_views(colour):
+    """Grey-like views of a BGR photo's colour alone, for plates as bright as their surroundings
+    (green paint on a green mat, black steel on a dark green mat): CIELAB (a, b) projected on
+    its dominant direction (from a sparse sample), then the chroma |(a, b)|, each stretched over
+    its 1-99 % range so that find_rim's grey-level thresholds apply."""
+    import cv2
+
+    img = np.asarray(colour)
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    lab = cv2.cvtColor(img, cv2.COLOR_BGR2LAB)
+    ab = lab[..., 1:].astype(np.float32) - 128.0
+    sub = ab[::17, ::17].reshape(-1, 2)
+    direction = np.linalg.eigh(np.cov(sub.T))[1][:, -1]
+    for ch in (ab @ direction.astype(np.float32), np.hypot(ab[..., 0], ab[..., 1])):
+        lo, hi = np.percentile(ch[::7, ::7], [1.0, 99.0])
+        if hi - lo < 2.0:          # no colour to speak of (a grey plate on a grey bench)
+            continue
+        yield np.clip((ch - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+
+
+def find_rim_colour(colour, *, seed: int = 0, grey_fit: RimFit | None = None) -> RimFit:
+    """find_rim on the colour-only views of a BGR photo (``_chroma_views``): the first credible
+    rim, with ``details["rim_search"] = "colour"``, else a falsy RimFit (``grey_fit``'s reason
+    when given). ``grey_fit``: the failed grey search; its reduced grey copy is kept for the
+    pose's symmetry vote (the sand pattern reads in grey)."""
+    img = np.asarray(colour)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"colour must be a BGR image (H, W, 3), got shape {img.shape}")
+    for view in _chroma_views(img):
+        fit = find_rim(view, seed=seed)
+        if fit:
+            fit.details["rim_search"] = "colour"
+            if grey_fit is not None and grey_fit.reduced is not None:
+                fit.reduced, fit.reduced_scale = grey_fit.reduced, grey_fit.reduced_scale
+            return fit
+    if grey_fit is not None:
+        return grey_fit
+    return RimFit(False, "not circular: no circular plate rim found in colour")
+
+
 def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = None, hint=None, *,
                 rim: RimFit | None = None, seed: int = 0, focal_px: float | None = None,
-                model: str = "auto") -> Rectification:
+                model: str = "auto", colour=None) -> Rectification:
     """Rectify the plate plane from its rim alone.
 
     ``radius_mm``: the plate radius; without it the plate frame is in plate radii
@@ -1138,7 +1179,9 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     centre may be off, from the rim fit and, without a camera, from the focal length's range
     (0.8-1.2 x the long side when assumed, +-5 % when given or estimated), given the pose
     choice; ``pose_ambiguous`` / ``alternative_center_shift`` say whether the other solution of
-    the conic is also possible.
+    the conic is also possible. ``colour``: the photo in BGR, or a zero-argument callable that
+    returns it (or None), looked at only when the grey search finds no rim
+    (``find_rim_colour``; ``details["rim_search"] == "colour"``).
     """
     if model not in ("auto", "pinhole", "affine"):
         raise ValueError(f"model must be 'auto', 'pinhole' or 'affine', got {model!r}")
@@ -1149,6 +1192,13 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     cam = camera_for(camera, (w, h))
     if rim is None:
         rim = find_rim(g, hint=hint, seed=seed)
+        if not rim and colour is not None:
+            # Grey found no rim: the plate may differ from its surroundings in colour only.
+            img = colour() if callable(colour) else colour
+            if img is not None:
+                if np.asarray(img).shape[:2] != g.shape:
+                    raise ValueError(f"colour is {np.asarray(img).shape[:2]}, the grey photo {g.shape}")
+                rim = find_rim_colour(img, seed=seed, grey_fit=rim)
     if not rim:
         return failed("rim", rim.reason, **rim.details)
     pts_u = undistort_px(rim.points_px[rim.inliers], cam)
@@ -1262,10 +1312,63 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
                 focal_term = max(focal_term, float(np.hypot(*apply_h(H, cf)[0])))
         details["centre_uncertainty_focal"] = focal_term
     details["centre_uncertainty_tilt"] = tilt_term
-    focal_term = math.hypot(focal_term, tilt_term)
+    # Edge errors along whole arcs (sand heaped on the rim, a shadow, a bevel) move the centre
+    # far more than independent noise would: the spread over sector-wise refits says how much.
+    # Edge errors that follow the rim over whole arcs (sand heaped on part of it, a one-sided
+    # shadow, the plate's edge face) are absorbed by the ellipse, not seen in its residual:
+    # taken as low harmonics as large as the residual, grown as the traced share shrinks.
+    sens = _low_harmonic_sensitivity(pts_u, K, H, None if details.get("frontal") else sol["normal"])
+    inl_frac = float(np.mean(rim.inliers)) if rim.inliers is not None and len(rim.inliers) else 1.0
+    arc_term = sens * (rim.residual_px or 0.0) / max(inl_frac, 0.25)
+    details["centre_uncertainty_arcs"] = arc_term
+    focal_term = math.hypot(focal_term, tilt_term, arc_term)
     rect = _rim_rectification(H, cam, rim, radius_mm, details)
     _uncertainty(rect, rim, scale, focal_term)
     return rect
+
+
+def _low_harmonic_sensitivity(pts_u, K, H, normal):
+    """How far the plate centre moves (plate units of H: undistorted px -> plate) per px of a
+    rim edge error that follows the rim's first two harmonics (an edge pushed out on one side, or
+    on two opposite sides: sand heaped on part of the rim, a one-sided shadow or light, a
+    bevel): the four perturbations cos/sin(phi), cos/sin(2 phi) of 1 px along the radius, each
+    refitted with its pose (the conic's solution nearest ``normal``; frontal when None), their
+    centre shifts added in quadrature. The ellipse fit absorbs such errors whole, so the
+    residual does not show them; the pose amplifies them with the tilt. 0.0 when it cannot be
+    computed."""
+    C = fit_conic(pts_u)
+    e = None if C is None else ellipse_from_conic(C)
+    if e is None:
+        return 0.0
+    d = pts_u - np.array(e[:2])
+    r = np.hypot(d[:, 0], d[:, 1])
+    if np.any(r < 1e-9):
+        return 0.0
+    unit = d / r[:, None]
+    phi = np.arctan2(d[:, 1], d[:, 0])
+
+    def centre(q):
+        if normal is None:
+            Hk = _h_with_normal(np.array([0.0, 0.0, 1.0]), K, q)
+        else:
+            Ck = fit_conic(q)
+            poses = [] if Ck is None else circle_poses(Ck, K)
+            if not poses:
+                return None
+            Hk = max(poses, key=lambda o: float(o["normal"] @ normal))["H_circle_from_img"]
+        return apply_h(H, apply_h(np.linalg.inv(Hk), [[0.0, 0.0]]))[0]
+
+    c0 = centre(pts_u)
+    if c0 is None:
+        return 0.0
+    total = 0.0
+    for k in (1, 2):
+        for f in (np.cos, np.sin):
+            ck = centre(pts_u + unit * f(k * phi)[:, None])
+            if ck is None:
+                return 0.0
+            total += float(np.sum((ck - c0) ** 2))
+    return math.sqrt(total)
 
 
 def _rim_rectification(H, cam, rim, radius_mm, details):
