@@ -8,7 +8,7 @@ import pytest
 
 from chladni_vision import physics
 from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
-                                     identify)
+                                     identify, other_order_lead)
 
 SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
 
@@ -467,3 +467,48 @@ def test_a_pattern_shared_by_two_models_weighs_as_one(n):
     # the shared (1, n) is still named by the same models, in their prior's ratio
     alt = {(a["model"], a["m"], a["n"]) for a in idf.alternatives}
     assert ("free-plate", 1, n) in alt
+
+
+def _annuli(m, per_annulus_m, *, own=0.7, rival=0.2):
+    """(K, 12) comb correlations: each annulus's order (None: the reported m's) scores ``own``,
+    every other order ``rival``, the reported m ``own`` where it is the annulus's order."""
+    a = np.full((len(per_annulus_m), 12), rival)
+    for k, mk in enumerate(per_annulus_m):
+        a[k, (m if mk is None else mk) - 1] = own
+    return a
+
+
+def test_angular_order_changing_with_radius_lowers_the_confidence_not_the_label():
+    rng = np.random.default_rng(11)
+    _, meas = _measure("clamped-membrane", 4, 3, rng)
+    meas.annulus_m_scores = _annuli(4, [None, None, None, None])
+    clean = identify(meas)
+    assert clean and (clean.m, clean.n) == (4, 3)
+    assert clean.order_lead == pytest.approx(-0.5, abs=1e-9)
+    # a second mode of order 5 dominates the two outer annuli (a neighbour superposition)
+    meas.annulus_m_scores = _annuli(4, [None, None, 5, 5])
+    mixed = identify(meas)
+    assert (mixed.m, mixed.n) == (4, 3)
+    assert mixed.order_lead == pytest.approx(0.5, abs=1e-9)
+    assert mixed.confidence == pytest.approx(0.5 * clean.confidence, abs=1e-6)
+    # one lopsided annulus is not enough, nor are 2m and m/2 (their combs share m's lines)
+    for per in ([None, None, None, 5], [8, 8, None, None], [2, 2, None, None]):
+        meas.annulus_m_scores = _annuli(4, per)
+        assert identify(meas).confidence == pytest.approx(clean.confidence, abs=1e-6), per
+    # m = 0 and a single annulus: not measured
+    assert other_order_lead(_annuli(4, [None, 5]), 0) is None
+    assert other_order_lead(_annuli(4, [5]), 4) is None
+
+
+def test_annulus_scores_come_from_geometry_details():
+    class G:
+        circles = []
+        m, m_scores = 3, {3: 0.8, 0: 0.1}
+        rim_is_nodal, centre_blob, particles = True, False, "nodes"
+        details = {"angular_scores_per_annulus": _annuli(3, [None, 2, 2]).tolist()}
+
+    meas = Measurement.from_geometry(G())
+    assert meas.annulus_m_scores.shape == (3, 12)
+    assert other_order_lead(meas.annulus_m_scores, 3) == pytest.approx(0.5, abs=1e-9)
+    with pytest.raises(ValueError, match="annulus_m_scores"):
+        Measurement(m_scores={1: 1}, annulus_m_scores=[[0.1, np.nan]])
