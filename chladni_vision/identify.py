@@ -89,6 +89,12 @@ LONE_DOUBT_WEIGHT = 0.7
 #: 5 of 233 right m >= 1 answers have lead > 0 (3 of them already below 0.1 confidence),
 #: against 12 of 22 wrong ones and 7 of 9 superpositions answered ok.
 ORDER_WEIGHT, ORDER_SPAN = 0.5, 0.1
+#: A single mode's nodal circles on a round plate are circles; an elliptical one shows a split
+#: pair (m and m +- 2 mixed), a plate that is not round or a skewed rectification. Above
+#: ELLIPTICITY_SOFT (1 - b/a; right answers on both cached sets: 99th percentile 0.054) the
+#: confidence falls linearly to x0.5 at identify's max_ellipticity, where the pattern is
+#: not_a_single_mode, so that there is no cliff at the cut.
+ELLIPTICITY_SOFT = 0.05
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
 #: not_a_single_mode (verify.two_mode_fit). With the templates drawn at the right radii, right
@@ -791,6 +797,10 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     order_lead = other_order_lead(meas.annulus_m_scores, best_m)
     if order_lead is not None and order_lead > 0:
         fit *= 1.0 - ORDER_WEIGHT * min(1.0, order_lead / ORDER_SPAN)
+    ell_strong = meas.ellipticity[strong]
+    if ell_strong.size and max_ellipticity > ELLIPTICITY_SOFT:
+        fit *= 1.0 - 0.5 * min(1.0, max(0.0, (float(ell_strong.max()) - ELLIPTICITY_SOFT)
+                                        / (max_ellipticity - ELLIPTICITY_SOFT)))
     two = None
     if two_mode is not None:
         two = two_mode((best_model, best_m, best_n, tab.hub[best_i]), pattern_phi)

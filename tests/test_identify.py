@@ -512,3 +512,20 @@ def test_annulus_scores_come_from_geometry_details():
     assert other_order_lead(meas.annulus_m_scores, 3) == pytest.approx(0.5, abs=1e-9)
     with pytest.raises(ValueError, match="annulus_m_scores"):
         Measurement(m_scores={1: 1}, annulus_m_scores=[[0.1, np.nan]])
+
+
+def test_confidence_falls_with_circle_ellipticity_before_the_cut():
+    rng = np.random.default_rng(5)
+    _, meas = _measure("clamped-plate", 3, 3, rng)
+    conf = {}
+    for ell in (0.0, 0.03, 0.10, 0.149):
+        meas.ellipticity = np.zeros(meas.n_circles)
+        meas.ellipticity[-1] = ell                 # the outer circle is the elliptical one
+        idf = identify(meas)
+        assert idf and (idf.m, idf.n) == (3, 3), ell
+        conf[ell] = idf.confidence
+    assert conf[0.03] == pytest.approx(conf[0.0], abs=1e-9)          # measurement scatter
+    assert conf[0.10] == pytest.approx(0.75 * conf[0.0], abs=1e-6)   # half way to the cut
+    assert conf[0.149] == pytest.approx(0.505 * conf[0.0], abs=1e-6)
+    meas.ellipticity[-1] = 0.16
+    assert identify(meas).status == "not_a_single_mode"
