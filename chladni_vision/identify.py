@@ -89,6 +89,11 @@ LONE_DOUBT_WEIGHT = 0.7
 #: 5 of 233 right m >= 1 answers have lead > 0 (3 of them already below 0.1 confidence),
 #: against 12 of 22 wrong ones and 7 of 9 superpositions answered ok.
 ORDER_WEIGHT, ORDER_SPAN = 0.5, 0.1
+#: Two independent signs of a second mode, the angular order changing with the radius
+#: (order lead > 0) and a two-mode fit gaining at least this share of ``two_mode_gain``:
+#: not_a_single_mode. On both cached sets it flags 1 superposition and 6 wrong answers (all
+#: below 0.1 confidence) and no right one (the closest right answer gains 0.032 of 0.07).
+ORDER_AND_PAIR_SHARE = 0.5
 #: A single mode's nodal circles on a round plate are circles; an elliptical one shows a split
 #: pair (m and m +- 2 mixed), a plate that is not round or a skewed rectification. Above
 #: ELLIPTICITY_SOFT (1 - b/a; right answers on both cached sets: 99th percentile 0.054) the
@@ -832,6 +837,11 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if two is not None and two.second is not None and two.gain >= two_mode_gain:
         why.append(f"two modes, ({best_m},{best_n}) and ({two.second[0]},{two.second[1]}), explain the sand "
                    f"better than one (correlation {two.single:.2f} -> {two.pair:.2f})")
+    if (two is not None and two.second is not None and order_lead is not None and order_lead > 0
+            and ORDER_AND_PAIR_SHARE * two_mode_gain <= two.gain < two_mode_gain):
+        why.append(f"the angular order changes with the radius and ({best_m},{best_n}) with "
+                   f"({two.second[0]},{two.second[1]}) explains the sand better than one "
+                   f"(correlation {two.single:.2f} -> {two.pair:.2f})")
     if pattern_score is not None and pattern_score < PATTERN_MIN:
         why.append(f"the sand does not follow the best mode's nodal pattern (correlation {pattern_score:.2f})")
     ell = meas.ellipticity[strong]

@@ -529,3 +529,24 @@ def test_confidence_falls_with_circle_ellipticity_before_the_cut():
     assert conf[0.149] == pytest.approx(0.505 * conf[0.0], abs=1e-6)
     meas.ellipticity[-1] = 0.16
     assert identify(meas).status == "not_a_single_mode"
+
+
+def test_order_change_and_a_better_pair_together_are_not_a_single_mode():
+    """Either sign of a second mode alone lowers the confidence; both together flag it."""
+    from chladni_vision.identify import TWO_MODE_GAIN
+    from chladni_vision.verify import TwoModeFit
+
+    def two(gain):
+        return lambda hyp, phi_deg: TwoModeFit(0.6, 0.6 + gain, (5, 2), 0.3, 90.0, 40.0)
+
+    rng = np.random.default_rng(3)
+    _, meas = _measure("clamped-plate", 4, 2, rng)
+    meas.annulus_m_scores = _annuli(4, [None, None, None, None])
+    pair_only = identify(meas, two_mode=two(0.6 * TWO_MODE_GAIN))
+    assert pair_only and (pair_only.m, pair_only.n) == (4, 2)
+    meas.annulus_m_scores = _annuli(4, [None, None, 5, 5])   # order 5 outside
+    both = identify(meas, two_mode=two(0.6 * TWO_MODE_GAIN))
+    assert not both and both.status == "not_a_single_mode" and "angular order" in both.reason
+    assert both.alternatives[0]["m"] == 4 and both.confidence <= 0.1
+    weak = identify(meas, two_mode=two(0.4 * TWO_MODE_GAIN))
+    assert weak and (weak.m, weak.n) == (4, 2)
