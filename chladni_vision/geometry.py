@@ -18,6 +18,7 @@ units of the rim radius a.
 from __future__ import annotations
 
 import copy
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -137,6 +138,29 @@ class Polar:
 
 # ------------------------------------------------------------------------------- polar warp
 
+def polar_maps(center_px, max_radius_px: float, n_r: int, n_theta: int):
+    """cv2.remap maps (x, y: float32 (n_theta, n_r)) of ``cv2.warpPolar``'s linear polar grid,
+    built the way warpPolar builds them (so a remap gives its very pixels) and cached: the
+    top view's centre and radius are the same photo after photo, and every polar warp of a
+    photo (values, valid mask, sand mask) shares them, where warpPolar rebuilds them each call."""
+    return _polar_maps(float(center_px[0]), float(center_px[1]), float(max_radius_px), int(n_r),
+                       int(n_theta))
+
+
+@functools.lru_cache(maxsize=16)
+def _polar_maps(cx: float, cy: float, max_radius_px: float, n_r: int, n_theta: int):
+    # warpPolar: x = float(rho * maxRadius / width) * cos(phi * 2 pi / height) + float(cx) in
+    # doubles (the radii and the centre are float32 there), then float32 maps
+    rho = (np.arange(n_r, dtype=np.float64) * (max_radius_px / n_r)).astype(np.float32).astype(np.float64)
+    phi = (2.0 * np.pi / n_theta) * np.arange(n_theta, dtype=np.float64)
+    cx, cy = float(np.float32(cx)), float(np.float32(cy))
+    mx = (rho[None, :] * np.cos(phi)[:, None] + cx).astype(np.float32)
+    my = (rho[None, :] * np.sin(phi)[:, None] + cy).astype(np.float32)
+    mx.flags.writeable = False
+    my.flags.writeable = False
+    return mx, my
+
+
 def polar_warp(image, center_px, radius_px, *, valid=None, n_r: int | None = None,
                n_theta: int = N_THETA, r_max_over_a: float = 1.0) -> Polar:
     """Resample ``image`` on a polar grid with ``cv2.warpPolar`` (linear radius).
@@ -152,14 +176,13 @@ def polar_warp(image, center_px, radius_px, *, valid=None, n_r: int | None = Non
         raise ValueError(f"radius_px: must be a finite radius > 4 px, got {radius_px!r}")
     if n_r is None:
         n_r = int(np.clip(round(R * r_max_over_a), 100, 600))
-    c = (float(center_px[0]), float(center_px[1]))
-    flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+    mx, my = polar_maps(center_px, R * r_max_over_a, n_r, n_theta)
     img = np.ascontiguousarray(image, dtype=np.float32)
-    vals = cv2.warpPolar(img, (n_r, n_theta), c, R * r_max_over_a, flags)
+    vals = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     if valid is None:
         valid = np.ones(img.shape[:2], bool)
-    v = cv2.warpPolar(np.ascontiguousarray(valid, dtype=np.float32), (n_r, n_theta), c,
-                      R * r_max_over_a, flags) > 0.5
+    v = cv2.remap(np.ascontiguousarray(valid, dtype=np.float32), mx, my, cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_CONSTANT) > 0.5
     r = np.arange(n_r) * (r_max_over_a / n_r)
     th = np.arange(n_theta) * (360.0 / n_theta)
     return Polar(values=vals, valid=v, r_over_a=r, theta_deg=th)
@@ -183,12 +206,14 @@ def _masked_mean(values, w, axis):
 def line_exclusion(polar: Polar, angles_deg, half_width_over_a: float) -> np.ndarray:
     """Bool (n_theta, n_r): polar samples within ``half_width_over_a`` of any of the diameters
     (lines through the centre at ``angles_deg``)."""
-    out = np.zeros(polar.values.shape, bool)
+    a = np.atleast_1d(np.asarray(angles_deg, float))
+    if a.size == 0:
+        return np.zeros(polar.values.shape, bool)
+    # r |sin(theta - a)| < hw for some a  <=>  r min_a |sin(theta - a)| < hw (r >= 0, and a
+    # rounded product is monotonic in its factor): one (n_theta, n_r) comparison, not one per line.
     th = np.deg2rad(polar.theta_deg)[:, None]
-    r = polar.r_over_a[None, :]
-    for a in np.atleast_1d(angles_deg):
-        out |= np.abs(r * np.sin(th - np.deg2rad(a))) < half_width_over_a
-    return out
+    s_min = np.abs(np.sin(th - np.deg2rad(a)[None, :])).min(axis=1)
+    return polar.r_over_a[None, :] * s_min[:, None] < half_width_over_a
 
 
 def radial_profile(density, center_px=None, radius_px=None, *, valid=None, exclude=None,
@@ -1057,9 +1082,8 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
 
     # (uint8 nearest: a quarter of polar_warp's cost; only its mean over a ridge is used)
-    lines_pol = cv2.warpPolar(lines.astype(np.uint8), pol.values.shape[::-1],
-                              (float(center_px[0]), float(center_px[1])), R,
-                              cv2.WARP_POLAR_LINEAR | cv2.INTER_NEAREST | cv2.WARP_FILL_OUTLIERS)
+    lines_pol = cv2.remap(lines.astype(np.uint8), *polar_maps(center_px, R, *pol.values.shape[::-1]),
+                          cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
     circles, rim_band, faint, centre_edge = [], [], [], []
     for i, (rc, hgt, hw) in enumerate(cand):
         gaps = [abs(rc - o[0]) for j, o in enumerate(cand) if j != i]

@@ -7,7 +7,8 @@ import pytest
 from chladni_vision.geometry import (M_MIN_SCORE, M_SHARPNESS, NodalCircle, NodalGeometry,
                                      Polar, NodalDiameter, diameter_scores, hub_band_circles,
                                      lone_diameter_doubt, m_evidence, measure, nodal_evidence,
-                                     pick_m, polar_warp, radial_profile, streak_along)
+                                     line_exclusion, pick_m, polar_maps, polar_warp,
+                                     radial_profile, streak_along)
 from chladni_vision.segment import segment
 from sandbed import sand_top_view
 
@@ -26,6 +27,50 @@ def test_polar_warp_convention():
     assert (p.theta_deg[i], p.r_over_a[j]) == (90.0, 0.3)
     row0 = p.values[0]
     assert abs(p.r_over_a[int(np.argmax(row0))] - 0.6) < 1e-9
+
+
+@pytest.mark.parametrize("interp", ["linear", "nearest"])
+def test_cached_polar_maps_give_warp_polars_very_pixels(interp):
+    # The maps are cached and remapped instead of cv2.warpPolar (which rebuilds them each
+    # call): same pixels, off-grid centres and odd sizes included, values and masks alike.
+    import cv2
+
+    rng = np.random.default_rng(3)
+    flag = cv2.INTER_LINEAR if interp == "linear" else cv2.INTER_NEAREST
+    for _ in range(6):
+        h, w = rng.integers(80, 400, 2)
+        img = rng.random((h, w)).astype(np.float32)
+        c = (float(rng.uniform(0, w)), float(rng.uniform(0, h)))
+        R, n_r, n_t = float(rng.uniform(20, 300)), int(rng.integers(50, 400)), int(rng.choice([120, 360]))
+        for im in (img, (img > 0.5).astype(np.uint8)):
+            ref = cv2.warpPolar(im, (n_r, n_t), c, R, cv2.WARP_POLAR_LINEAR | flag | cv2.WARP_FILL_OUTLIERS)
+            got = cv2.remap(im, *polar_maps(c, R, n_r, n_t), flag, borderMode=cv2.BORDER_CONSTANT)
+            assert np.array_equal(ref, got)
+    p = polar_warp(img, c, R, valid=img > 0.2, n_r=n_r, n_theta=n_t)
+    flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+    assert np.array_equal(p.values, cv2.warpPolar(img, (n_r, n_t), c, R, flags))
+    assert np.array_equal(p.valid, cv2.warpPolar((img > 0.2).astype(np.float32), (n_r, n_t), c, R, flags) > 0.5)
+
+
+def test_line_exclusion_is_the_band_round_each_diameter():
+    n_r, n_t = 300, 360
+    pol = Polar(np.zeros((n_t, n_r)), np.ones((n_t, n_r), bool), np.arange(n_r) / n_r,
+                np.arange(n_t) * (360.0 / n_t))
+    th, r = np.deg2rad(pol.theta_deg)[:, None], pol.r_over_a[None, :]
+    x, y = r * np.cos(th), r * np.sin(th)
+    rng = np.random.default_rng(5)
+    for k in (0, 1, 2, 3, 7):
+        angles = rng.uniform(0.0, 180.0, k)
+        hw = float(rng.uniform(0.01, 0.08))
+        # distance of each sample to each line through the centre at angle a
+        d = [np.abs(-np.sin(np.deg2rad(a)) * x + np.cos(np.deg2rad(a)) * y) for a in angles]
+        truth = np.min(d, axis=0) < hw if k else np.zeros((n_t, n_r), bool)
+        got = line_exclusion(pol, angles, hw)
+        assert got.shape == (n_t, n_r) and got.dtype == bool
+        # equal but for samples within rounding of a band's edge
+        edge = np.min(np.abs(np.array(d) - hw), axis=0) < 1e-12 if k else np.zeros_like(got)
+        assert np.array_equal(got[~edge], truth[~edge])
+    assert not line_exclusion(pol, [], 0.05).any()
 
 
 @pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 6, 8])
