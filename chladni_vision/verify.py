@@ -181,6 +181,42 @@ def _has_mode(model, m, n, hub, nu) -> bool:
     return True
 
 
+@functools.lru_cache(maxsize=4)
+def _neighbour_fields(model, m1, n1, hub, nu, n_phi, n_full, step, r_bytes, th_bytes):
+    """two_mode_fit's neighbour candidates of (m1, n1): [(m2, n2, phi2_deg)] and their fields
+    u2, du2/dr, (1/r) du2/dtheta, each (candidates, samples) over the R_MIN..R_MAX columns of
+    the grid r x th (given as bytes: a hashable key); cached (~7 MB an entry, read only): a
+    series of photos of one mode asks for the same ones."""
+    r, th = np.frombuffer(r_bytes), np.frombuffer(th_bytes)
+    sel = (r >= R_MIN) & (r <= R_MAX)
+    groups = []         # (m2, n2, [phi2, ...]) in the order the candidates are tried
+    for m2 in (m1 - 1, m1, m1 + 1):
+        for n2 in (n1 - 1, n1, n1 + 1):
+            if m2 < 0 or (m2, n2) == (m1, n1) or not _has_mode(model, m2, n2, hub, nu):
+                continue
+            groups.append((m2, n2, [0.0] if m2 == 0 else [k * 360.0 / m2 / n_phi for k in range(n_phi)]))
+    cand = [(m2, n2, p) for m2, n2, phis in groups for p in phis]
+    if not cand:
+        return [], None, None, None
+    rr = np.maximum(r, 0.5 / n_full)[sel]
+    Rs, dRs, Rt = [], [], []
+    for m2, n2, phis in groups:
+        R, dR = _radial(model, int(m2), int(n2), hub, float(nu), n_full, step)
+        Rs += [R[sel]] * len(phis)
+        dRs += [dR[sel]] * len(phis)
+        Rt += [-m2 * R[sel] / rr] * len(phis)
+    ang = np.array([m2 for m2, n2, p in cand], float)[:, None] \
+        * (th[None, :] - np.array([math.radians(p) for m2, n2, p in cand])[:, None])
+    c, s = np.cos(ang)[:, :, None], np.sin(ang)[:, :, None]
+    K = len(cand)
+    out = [(c * np.array(Rs)[:, None, :]).reshape(K, -1),
+           (c * np.array(dRs)[:, None, :]).reshape(K, -1),
+           (s * np.array(Rt)[:, None, :]).reshape(K, -1)]
+    for x in out:
+        x.flags.writeable = False
+    return cand, *out
+
+
 def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, n_phi: int = 6,
                  weights=(0.3, 0.6), phases_deg=(0.0, 90.0), nu: float = 0.3) -> TwoModeFit:
     """Does a second mode mixed in explain the sand better than ``hypothesis`` (model, m, n,
@@ -235,14 +271,6 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
     G1 = g1r ** 2 + g1t ** 2
     single = float(corr_many((k_exp * u1 ** 2 / np.maximum(G1, 1e-18))[None])[0])
     best = TwoModeFit(single, single)
-    groups = []         # (m2, n2, [phi2, ...]) in the order the candidates are tried
-    for m2 in (m1 - 1, m1, m1 + 1):
-        for n2 in (n1 - 1, n1, n1 + 1):
-            if m2 < 0 or (m2, n2) == (m1, n1) or not _has_mode(model, m2, n2, hub, nu):
-                continue
-            groups.append((m2, n2, [0.0] if m2 == 0 else [k * 360.0 / m2 / n_phi for k in range(n_phi)]))
-    if m1 > 0:
-        groups.append((m1, n1, [phi1 + 90.0 / m1]))
     # A^2 = u1^2 + 2 w cos u1 u2 + w^2 u2^2 and |grad|^2 likewise: per candidate three products
     # of the fields, then every (phase, weight) mix of it as a linear combination of them.
     combos = [(ph, wt) for ph in phases_deg for wt in weights]
@@ -251,40 +279,38 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
     # gradient products in |grad|^2
     ca = k_exp * np.array([[1.0, 2 * k, wt * wt] for k, (ph, wt) in zip(kc, combos)])
     cg = np.array([[1.0, 2 * k, wt * wt] for k, (ph, wt) in zip(kc, combos)])
-    # Every candidate's fields at once, (candidates, samples); then all the mixes in two
-    # matrix products: rows of x (combo, candidate) = -A^2 / 2 s^2, of g2 = |grad|^2.
-    rr = np.maximum(r, 0.5 / n_full)[sel]
-    cand = [(m2, n2, p) for m2, n2, phis in groups for p in phis]
+    # The neighbours' fields (cached: they depend on the mode and the grid, not the photo),
+    # then the degenerate partner (m1, n1) rotated by 90 / m1 (it follows phi1).
+    cand, u2, g2r, g2t = _neighbour_fields(model, int(m1), int(n1), hub, float(nu), int(n_phi),
+                                           n_full, int(step), r.tobytes(), th.tobytes())
+    blocks = [(u2, g2r, g2t)] if cand else []
+    if m1 > 0:
+        phi2 = phi1 + 90.0 / m1
+        cand = cand + [(m1, n1, phi2)]
+        blocks.append(tuple(x[:, sel].reshape(1, -1)
+                            for x in _fields(model, m1, n1, hub, nu, r, th, phi2, n_r=n_full, step=step)))
     if not cand:
         return best
-    Rs, dRs, Rt = [], [], []
-    for m2, n2, phis in groups:
-        R, dR = _radial(model, int(m2), int(n2), hub, float(nu), n_full, step)
-        Rs += [R[sel]] * len(phis)
-        dRs += [dR[sel]] * len(phis)
-        Rt += [-m2 * R[sel] / rr] * len(phis)
-    ang = np.array([m2 for m2, n2, p in cand], float)[:, None] \
-        * (th[None, :] - np.array([math.radians(p) for m2, n2, p in cand])[:, None])
-    c, s = np.cos(ang)[:, :, None], np.sin(ang)[:, :, None]
-    K = len(cand)
-    u2 = (c * np.array(Rs)[:, None, :]).reshape(K, -1)
-    g2r = (c * np.array(dRs)[:, None, :]).reshape(K, -1)
-    g2t = (s * np.array(Rt)[:, None, :]).reshape(K, -1)
-    cs = np.empty((K, len(combos)))
-    for j in range(0, K, CHUNK):          # chunks small enough to stay in the cache
-        k = slice(j, min(K, j + CHUNK))
-        basis = np.empty((3, k.stop - j, u2.shape[1]))
-        basis[0] = u1 ** 2
-        np.multiply(u1, u2[k], out=basis[1])
-        np.multiply(u2[k], u2[k], out=basis[2])
-        x = (ca @ basis.reshape(3, -1)).reshape(len(combos) * (k.stop - j), -1)
-        basis[0] = G1
-        basis[1] = g1r * g2r[k] + g1t * g2t[k]
-        basis[2] = g2r[k] * g2r[k] + g2t[k] * g2t[k]
-        g2 = (cg @ basis.reshape(3, -1)).reshape(len(combos) * (k.stop - j), -1)
-        np.maximum(g2, 1e-18, out=g2)
-        np.divide(x, g2, out=x)
-        cs[k] = corr_many(x).reshape(len(combos), k.stop - j).T
+    u1sq = u1 ** 2
+    cs = np.empty((len(cand), len(combos)))
+    j0 = 0
+    for u2, g2r, g2t in blocks:
+        K = len(u2)
+        for j in range(0, K, CHUNK):          # chunks small enough to stay in the cache
+            k = slice(j, min(K, j + CHUNK))
+            basis = np.empty((3, k.stop - j, u2.shape[1]))
+            basis[0] = u1sq
+            np.multiply(u1, u2[k], out=basis[1])
+            np.multiply(u2[k], u2[k], out=basis[2])
+            x = (ca @ basis.reshape(3, -1)).reshape(len(combos) * (k.stop - j), -1)
+            basis[0] = G1
+            basis[1] = g1r * g2r[k] + g1t * g2t[k]
+            basis[2] = g2r[k] * g2r[k] + g2t[k] * g2t[k]
+            g2 = (cg @ basis.reshape(3, -1)).reshape(len(combos) * (k.stop - j), -1)
+            np.maximum(g2, 1e-18, out=g2)
+            np.divide(x, g2, out=x)
+            cs[j0 + j:j0 + k.stop] = corr_many(x).reshape(len(combos), k.stop - j).T
+        j0 += K
     cs = cs.ravel()                                         # in the order (candidate, combo)
     # first of the best (within rounding: mirror-image mixes tie exactly)
     i = int(np.argmax(cs >= cs.max() - 1e-12))

@@ -177,3 +177,25 @@ def test_two_mode_fit_is_the_best_mix_evaluated_one_at_a_time():
     best = max(found.values())
     assert abs(fit.pair - best) < 1e-9
     assert abs(found[(*fit.second, fit.phi_deg, fit.phase_deg, fit.weight)] - best) < 1e-9
+
+
+def test_two_mode_fit_reuses_the_neighbours_fields_photo_after_photo():
+    """The neighbours' fields are cached per mode and grid (not per photo): a second photo of
+    the same mode reuses them, read only, and gets the answer a cold cache gives."""
+    from chladni_vision.verify import _neighbour_fields, two_mode_fit
+
+    hyp = ("clamped-plate", 2, 2, None)
+    pe_a = _two_mode_pattern("clamped-plate", 2, 2, 20.0, 3, 2, 47.0, 0.45, 0.0, seed=1)
+    pe_b = _two_mode_pattern("clamped-plate", 2, 2, 35.0, 1, 2, 10.0, 0.7, 90.0, seed=2)
+    _neighbour_fields.cache_clear()
+    cold_b = two_mode_fit(pe_b, hyp, 35.0)
+    _neighbour_fields.cache_clear()
+    two_mode_fit(pe_a, hyp, 20.0)
+    warm_b = two_mode_fit(pe_b, hyp, 35.0)
+    info = _neighbour_fields.cache_info()
+    assert (info.misses, info.hits) == (1, 1)
+    assert warm_b == cold_b and warm_b.second is not None
+    cand, u2, g2r, g2t = _neighbour_fields("clamped-plate", 2, 2, None, 0.3, 6, 160, 3,
+                                           pe_a.r_over_a[::3].tobytes(),
+                                           np.deg2rad(pe_a.theta_deg[::3]).tobytes())
+    assert len(cand) == len(u2) and not (u2.flags.writeable or g2r.flags.writeable or g2t.flags.writeable)
