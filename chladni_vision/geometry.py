@@ -307,19 +307,29 @@ def diameter_scores(angular_profiles, weights=None, *, max_m: int = MAX_M,
     W = np.repeat(W[:, None], K, axis=1) if W.ndim == 1 else W.reshape(-1, K)
     scores, angles, purity = {}, {}, {}
     per = np.zeros((K, max_m))
+    tot = power.sum(axis=1)
+    # Every (m, width) comb first, then all their correlation curves in one inverse FFT (one
+    # call, not one per comb: the same transforms, row by row).
+    combs = []
     for m in range(1, max_m + 1):
         harm = (k % (2 * m) == 0) & (k > 0)
-        tot = power.sum(axis=1)
-        purity[m] = float((wn * power[:, harm].sum(axis=1) / np.maximum(tot, 1e-30)).sum())
-        best, best_j, best_r = -np.inf, 0, np.zeros(K)
         for w in W:
             s = np.deg2rad(np.minimum(w, 0.45 * 90.0 / m))[:, None]   # (K, 1)
             T = np.where(harm[None, :], np.exp(-0.5 * (k[None, :] * s) ** 2), 0.0)  # peak at 0
+            combs.append(T)
+    combs = np.array(combs)                                     # (max_m n_w, K, n_k)
+    # irfft(F T) = (1/N) sum_n p0(theta_n) t(theta_n - theta_j): the comb at theta_j
+    curves = np.fft.irfft(F[None] * combs, n=N, axis=2)
+    for m in range(1, max_m + 1):
+        harm = (k % (2 * m) == 0) & (k > 0)
+        purity[m] = float((wn * power[:, harm].sum(axis=1) / np.maximum(tot, 1e-30)).sum())
+        best, best_j, best_r = -np.inf, 0, np.zeros(K)
+        for iw in range(len(W)):
+            T = combs[(m - 1) * len(W) + iw]
             tn = np.sqrt(2.0 * N * (T ** 2).sum(axis=1))           # ||t|| (zero-mean comb)
             if not np.all(tn > 0):
                 continue
-            # irfft(F T) = (1/N) sum_n p0(theta_n) t(theta_n - theta_j): the comb at theta_j
-            c = np.fft.irfft(F * T, n=N, axis=1)
+            c = curves[(m - 1) * len(W) + iw]
             r = N * c / (np.maximum(norm, 1e-12)[:, None] * tn[:, None])   # Pearson (K, N)
             joint = wn @ r
             j = int(np.argmax(joint))
