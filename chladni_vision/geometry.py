@@ -147,7 +147,7 @@ def polar_maps(center_px, max_radius_px: float, n_r: int, n_theta: int):
                        int(n_theta))
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=8)     # ~1.2 MB an entry at 400 x 360
 def _polar_maps(cx: float, cy: float, max_radius_px: float, n_r: int, n_theta: int):
     # warpPolar: x = float(rho * maxRadius / width) * cos(phi * 2 pi / height) + float(cx) in
     # doubles (the radii and the centre are float32 there), then float32 maps
@@ -163,7 +163,8 @@ def _polar_maps(cx: float, cy: float, max_radius_px: float, n_r: int, n_theta: i
 
 def polar_warp(image, center_px, radius_px, *, valid=None, n_r: int | None = None,
                n_theta: int = N_THETA, r_max_over_a: float = 1.0) -> Polar:
-    """Resample ``image`` on a polar grid with ``cv2.warpPolar`` (linear radius).
+    """Resample ``image`` on ``cv2.warpPolar``'s linear polar grid (its very pixels, by cv2.remap
+    with the cached :func:`polar_maps`).
 
     Column j is r = j * r_max_over_a / n_r (in a), row i is theta = i * 360 / n_theta degrees.
     ``valid`` (bool image) is warped alongside; samples less than half inside it are invalid.
