@@ -15,6 +15,7 @@ read but shows no plate, no pattern or no clean mode is a Result with a non-ok s
 """
 from __future__ import annotations
 
+import functools
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -232,8 +233,11 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         focal_px = _exif_focal_px(photo, grey.shape[1::-1])
         if focal_px is not None:
             res.details["focal_px_exif"] = round(float(focal_px), 1)
-    # The colour photo only when the grey rim search fails (a plate as bright as its table).
-    st.rect = _rectify(rectify, grey, st.rig, st.camera, focal_px, colour=lambda: _rim_colour(photo, st.photo))
+    # Colour is decoded only when a stage needs it (the rim search after grey failed, coloured
+    # sand), and then once for both.
+    colour_photo = functools.lru_cache(maxsize=1)(lambda: _colour_photo(photo, st.photo))
+    st.rect = _rectify(rectify, grey, st.rig, st.camera, focal_px,
+                       colour=lambda: _bgr_or_none(colour_photo()))
     lap("rectify", t0)
     rect = st.rect
     res.rectification = rect.summary()
@@ -277,9 +281,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         gain = _colour_gain(photo if has_path else st.photo.image, st.top)
         tm["colour_gain"] = None if gain is None else round(gain, 3)
         if no_sand or (gain is not None and gain >= COLOUR_GAIN_MIN):
-            from .io import read_photo
-
-            colour = st.photo if st.photo.is_color else read_photo(photo, color=True)
+            colour = colour_photo()
             top_c = top_view(colour.image, rect, radius_px=top_radius_px).image
             sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
             if sand_c or not st.sand:
@@ -380,8 +382,6 @@ class Reading:
 def _read(sand, top, ring, models, identify_kw) -> Reading:
     """geometry.measure, then (when it found nodal lines) the pattern check's polar evidence
     and identify.identify, on one reading of the sand."""
-    import functools
-
     from .geometry import measure, nodal_evidence
     from .identify import Measurement, identify
     from .physics import CIRCULAR_MODELS
@@ -474,16 +474,21 @@ def _rectify(rectify, grey, rig, camera, focal_px, colour=None):
     return rectify(grey, rig=rig, camera=camera, focal_px=focal_px, colour=colour)
 
 
-def _rim_colour(photo, ph):
-    """The BGR photo for the rim's colour search, or None (a grey array)."""
+def _colour_photo(photo, ph):
+    """The photo in colour: ``ph`` itself when it is colour, else a colour decode of the photo
+    file (still grey for a grey file); None for a grey array."""
     if ph.is_color:
-        return ph.image
+        return ph
     if isinstance(photo, (str, os.PathLike)):
         from .io import read_photo
 
-        c = read_photo(photo, color=True)
-        return c.image if c.is_color else None
+        return read_photo(photo, color=True)
     return None
+
+
+def _bgr_or_none(colour):
+    """The BGR image of a colour Photo, None otherwise (what the rim's colour search takes)."""
+    return colour.image if colour is not None and colour.is_color else None
 
 
 def ring_cue(grey, rect):
