@@ -216,20 +216,24 @@ def test_calibrated_confidence_on_a_noisy_population():
     assert np.median(conf[misled]) < np.median(conf[clean & right]) - 0.3
 
 
+def _duck_geometry(radii, m, m_scores, *, rim_is_nodal, centre_blob, details=None):
+    """Anything with geometry.NodalGeometry's attributes (no geometry import): plain objects."""
+    from types import SimpleNamespace as NS
+
+    circles = [NS(radius_over_a=r, radius_std_over_a=0.002, coverage=0.9, ellipticity=0.01, strength=1.0)
+               for r in radii]
+    g = NS(circles=circles, m=m, m_scores=m_scores, rim_is_nodal=rim_is_nodal, centre_blob=centre_blob,
+           particles="nodes")
+    if details is not None:
+        g.details = details
+    return g
+
+
 def test_from_geometry_duck_typing():
-    class C:
-        def __init__(self, r):
-            self.radius_over_a, self.radius_std_over_a, self.coverage = r, 0.002, 0.9
-            self.ellipticity, self.strength = 0.01, 1.0
-
-    class G:
-        circles = [C(0.8224)]
-        m, m_scores = 2, {2: 0.95, 4: 0.05}
-        rim_is_nodal, centre_blob, particles = False, True, "nodes"
-
-    meas = Measurement.from_geometry(G())
+    geom = _duck_geometry([0.8224], 2, {2: 0.95, 4: 0.05}, rim_is_nodal=False, centre_blob=True)
+    meas = Measurement.from_geometry(geom)
     assert meas.n_circles == 1 and meas.counted_m == 2
-    idf = identify(G())
+    idf = identify(geom)
     assert (idf.m, idf.n) == (2, 1) and idf.model in ("free-plate", "centre-held-plate")
 
 
@@ -416,18 +420,9 @@ def test_doubted_lone_diameter_and_unseen_diameters_lower_the_confidence_not_the
     assert (doubted.m, doubted.n) == (1, 2)
     assert doubted.confidence < 0.5 * plain.confidence
     # from_geometry reads it from details
-    class C:
-        def __init__(self, r):
-            self.radius_over_a, self.radius_std_over_a, self.coverage = r, 0.002, 0.9
-            self.ellipticity, self.strength = 0.01, 1.0
-
-    class G:
-        circles = [C(0.5)]
-        m, m_scores = 1, {1: 0.8, 0: 0.1, 2: 0.3}
-        rim_is_nodal, centre_blob, particles = True, False, "nodes"
-        details = {"lone_diameter": {"doubt": 0.6, "rival_m": 0}}
-
-    assert Measurement.from_geometry(G()).lone_doubt == pytest.approx(0.6)
+    geom = _duck_geometry([0.5], 1, {1: 0.8, 0: 0.1, 2: 0.3}, rim_is_nodal=True, centre_blob=False,
+                          details={"lone_diameter": {"doubt": 0.6, "rival_m": 0}})
+    assert Measurement.from_geometry(geom).lone_doubt == pytest.approx(0.6)
     # geometry traced no diameter (m = 0) but the answer has one: much less confident (on
     # renders such answers were mostly wrong)
     _, meas = _measure("clamped-membrane", 1, 2, np.random.default_rng(7))
@@ -501,13 +496,9 @@ def test_angular_order_changing_with_radius_lowers_the_confidence_not_the_label(
 
 
 def test_annulus_scores_come_from_geometry_details():
-    class G:
-        circles = []
-        m, m_scores = 3, {3: 0.8, 0: 0.1}
-        rim_is_nodal, centre_blob, particles = True, False, "nodes"
-        details = {"angular_scores_per_annulus": _annuli(3, [None, 2, 2]).tolist()}
-
-    meas = Measurement.from_geometry(G())
+    geom = _duck_geometry([], 3, {3: 0.8, 0: 0.1}, rim_is_nodal=True, centre_blob=False,
+                          details={"angular_scores_per_annulus": _annuli(3, [None, 2, 2]).tolist()})
+    meas = Measurement.from_geometry(geom)
     assert meas.annulus_m_scores.shape == (3, 12)
     assert other_order_lead(meas.annulus_m_scores, 3) == pytest.approx(0.5, abs=1e-9)
     with pytest.raises(ValueError, match="annulus_m_scores"):
