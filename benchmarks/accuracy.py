@@ -63,6 +63,10 @@ SUITES = {
     "heldout": [("bench_easy", {"seed": 962, "count": 40}), ("bench_hard", {"seed": 963, "count": 40}),
                 ("bench_rim", {"seed": 964, "count": 40}), ("bench_bolted", {"seed": 965, "count": 40}),
                 ("bench_superpos", {"seed": 966, "count": 16})],
+    # Drawn once more with seeds nobody has looked at: for a final confirmation only, never tuning.
+    "fresh": [("bench_easy", {"seed": 972, "count": 40}), ("bench_hard", {"seed": 973, "count": 40}),
+              ("bench_rim", {"seed": 974, "count": 40}), ("bench_bolted", {"seed": 975, "count": 40}),
+              ("bench_superpos", {"seed": 976, "count": 16})],
     "tiny": [(r, {"limit": 1, "image_size": [640, 480]}) for r in
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
@@ -830,6 +834,8 @@ def main(argv=None) -> int:
                       help="the full suite: synthetic/full.toml and larger groups, mostly 12 MP")
     size.add_argument("--heldout", dest="suite", action="store_const", const="heldout",
                       help="the quick suite's groups with other seeds (~180 photos): confirm what quick tuned")
+    size.add_argument("--fresh", dest="suite", action="store_const", const="fresh",
+                      help="the same groups with seeds never tuned on (~180 photos): a final check")
     size.add_argument("--tiny", dest="suite", action="store_const", const="tiny",
                       help="4 small photos: a smoke test of the benchmark itself")
     size.add_argument("--recipe", action="append", metavar="TOML", help="instead: these recipe files")
