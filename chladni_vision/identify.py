@@ -121,6 +121,11 @@ M0_MAX_GAIN = 2.0
 #: An unexplained circle counts against a single mode when at least this strong relative
 #: to the pattern's strong lines (:func:`_relative_strength`).
 STRONG_REL = 0.4
+#: A hub band (geometry's sand ring round the centre) at most this far out is sand against a
+#: hub (the centre-held variants' hubs reach 0.1 a; the pile adds about a line width): it
+#: counts as sand at the centre. Seen on both cached sets at 0.116-0.118 a on three
+#: centre-held plates (hub 0.1 a) and at 0.18-0.19 a on two other models' patterns.
+HUB_SAND_MAX_OVER_A = 0.15
 #: P(geometry sees a centre bolt | centre-held plate), P(... | any other model): seeded renders.
 BOLT_HIT, BOLT_FALSE = 0.35, 0.02
 
@@ -170,6 +175,7 @@ class Measurement:
     centre_bolt: bool | None = None
     lone_doubt: float | None = None
     annulus_m_scores: np.ndarray | None = None
+    hub_band_over_a: np.ndarray | None = None
 
     def __post_init__(self):
         r = np.atleast_1d(np.asarray(self.radii_over_a, dtype=float)).ravel()
@@ -194,6 +200,11 @@ class Measurement:
         if np.any(~np.isfinite(band)) or np.any((band <= 0) | (band >= 1.2)):
             raise ValueError(f"rim_band_over_a: values must be finite and in (0, 1.2), got {band.tolist()}")
         self.rim_band_over_a = np.sort(band)
+        hub = np.atleast_1d(np.asarray([] if self.hub_band_over_a is None else self.hub_band_over_a,
+                                       dtype=float)).ravel()
+        if np.any(~np.isfinite(hub)) or np.any((hub <= 0) | (hub >= 1.0)):
+            raise ValueError(f"hub_band_over_a: values must be finite and in (0, 1), got {hub.tolist()}")
+        self.hub_band_over_a = np.sort(hub)
         per_circle("radii_std_over_a", 0.0)
         per_circle("coverage", 1.0)
         per_circle("ellipticity", 0.0)
@@ -291,7 +302,10 @@ class Measurement:
                    annulus_m_scores=_annulus_scores(getattr(geom, "details", None)),
                    rim_band_over_a=[float(v) for v in ((getattr(geom, "details", None) or {})
                                                        .get("rim_band_circles_over_a") or [])
-                                    if v is not None and 0 < float(v) < 1.2])
+                                    if v is not None and 0 < float(v) < 1.2],
+                   hub_band_over_a=[float(v) for v in ((getattr(geom, "details", None) or {})
+                                                       .get("hub_band_circles_over_a") or [])
+                                    if v is not None and 0 < float(v) < 1.0])
 
 
 @dataclass
@@ -522,13 +536,18 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
         # a third of them and on ~2 % of the others. No bolt seen is left neutral: sand or a
         # washer hides most, and counting the miss cost the model more than it gained.
         out += np.log(np.where(model == "centre-held-plate", BOLT_HIT, BOLT_FALSE))
-    if meas.centre_blob is not None and meas.particles in (None, "nodes"):
+    # Sand ringing a hub (geometry's hub band, just outside a hub of b <= 0.1 a) is sand piled
+    # where the plate is held still: the centre's sand, kept off the dead centre by the hub.
+    hub_sand = bool(np.any(getattr(meas, "hub_band_over_a", None) is not None
+                           and np.asarray(meas.hub_band_over_a) <= HUB_SAND_MAX_OVER_A))
+    blob = True if hub_sand else meas.centre_blob
+    if blob is not None and meas.particles in (None, "nodes"):
         held = model == "centre-held-plate"
         # m = 0: the centre is an antinode unless the plate is held there.
         p_m0 = np.where(held, 0.85, 0.1)
         p_hi = np.where(held, 0.6, 0.5)   # m >= 1: the centre is nodal anyway; a bolt tips it
         p = np.where(m == 0, p_m0, p_hi)
-        out += np.log(p if meas.centre_blob else 1.0 - p)
+        out += np.log(p if blob else 1.0 - p)
     return out
 
 
@@ -655,8 +674,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     strongly a difference of m_scores counts (P ~ exp(m_sharpness * score)); m_floor: evidence
     floor (relative to the best m) so that no m is ruled out. A pattern is
     ``not_a_single_mode`` when the best hypothesis still leaves a radius more than ``max_z`` sigma off, leaves two strong circles
-    unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity`` or the angular
-    purity falls below ``min_angular_purity``.
+    unexplained, or when a strong circle's ellipticity exceeds ``max_ellipticity``; an angular
+    purity below ``min_angular_purity`` only lowers the confidence (x0.5 at purity 0).
 
     verifier: ``[(model, m, n, hub)] -> [(score, phi_deg)]`` (verify.pattern_scores), the
     image's word on the leading labels; two_mode: ``((model, m, n, hub), phi_deg) -> fit``
@@ -806,6 +825,12 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if ell_strong.size and max_ellipticity > ELLIPTICITY_SOFT:
         fit *= 1.0 - 0.5 * min(1.0, max(0.0, (float(ell_strong.max()) - ELLIPTICITY_SOFT)
                                         / (max_ellipticity - ELLIPTICITY_SOFT)))
+    # Angular power outside m's harmonics: grain noise, streaks and lopsided sand put it there
+    # as much as a second mode does (on both cached sets no superposition has purity < 0.33,
+    # while 4 clean modes with all circles right had 0.14-0.19), so it only lowers the
+    # confidence (x0.5 at purity 0); the separability and two-mode tests judge "two modes".
+    if meas.angular_purity is not None and best_m >= 1 and min_angular_purity > 0:
+        fit *= 0.5 + 0.5 * min(1.0, max(0.0, meas.angular_purity / min_angular_purity))
     two = None
     if two_mode is not None:
         two = two_mode((best_model, best_m, best_n, tab.hub[best_i]), pattern_phi)
@@ -847,8 +872,6 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     ell = meas.ellipticity[strong]
     if ell.size and ell.max() > max_ellipticity:
         why.append(f"a nodal circle is elliptical ({ell.max():.2f})")
-    if meas.angular_purity is not None and meas.angular_purity < min_angular_purity:
-        why.append(f"the angular profile is not a single harmonic (purity {meas.angular_purity:.2f})")
     if why:
         out.best_guess = {"model": best_model, "m": best_m, "n": best_n,
                           "score": round(p_label, 4)}

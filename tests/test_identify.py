@@ -142,13 +142,37 @@ def test_superposition_radii_are_not_a_single_mode():
     assert idf.nodal_circles == 5 and idf.nodal_diameters == 2
 
 
-def test_elliptical_circle_and_impure_angles_are_not_a_single_mode():
+def test_elliptical_circle_is_not_a_single_mode():
     mode = physics.get_mode("free-plate", 2, 1)
     meas = Measurement(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, ellipticity=[0.3])
     assert identify(meas).status == "not_a_single_mode"
-    meas = Measurement(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, angular_purity=0.1)
-    idf = identify(meas)
-    assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
+def test_impure_angles_lower_the_confidence_but_keep_the_mode():
+    """Grain noise and streaks spread the angular power over all harmonics: a clean mode in
+    sparse sand has purity < 0.2 as often as a superposition does not; the label stays."""
+    mode = physics.get_mode("free-plate", 2, 1)
+    pure = identify(Measurement(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, angular_purity=0.5))
+    noisy = identify(Measurement(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, angular_purity=0.1))
+    assert pure and noisy and (noisy.m, noisy.n) == (pure.m, pure.n) == (2, 1)
+    assert noisy.confidence == pytest.approx(0.75 * pure.confidence, abs=1e-6)
+
+
+def test_sand_ringing_a_hub_counts_as_sand_at_the_held_centre():
+    """A centre-held (0, 1) with a 0.1 a hub: the sand piles on the hub's edge (geometry's hub
+    band at ~0.116 a), not in the dead centre, so geometry sees no centre blob; the hub band
+    tells the held centre (an m = 0 free-edge or nodal-rim mode has an antinode there)."""
+    r = physics.get_mode("centre-held-plate", 0, 1, hub_ratio=0.1).circle_radii_over_a
+    kw = dict(m_scores={0: 0.3, 1: 0.2, 2: 0.2}, radii_over_a=r, rim_is_nodal=False, centre_blob=False)
+    bare = identify(Measurement(**kw))
+    hub = identify(Measurement(**kw, hub_band_over_a=[0.116]))
+    far = identify(Measurement(**kw, hub_band_over_a=[0.18]))     # no hub reaches that far
+    assert (hub.model, hub.m, hub.n) == ("centre-held-plate", 0, 1)
+    assert hub.label_posterior > bare.label_posterior + 0.2
+    assert hub.model_confidence > bare.model_confidence + 0.1
+    assert far.label_posterior == pytest.approx(bare.label_posterior, abs=1e-9)
+    with pytest.raises(ValueError, match="hub_band_over_a"):
+        Measurement(radii_over_a=r, hub_band_over_a=[-0.1])
 
 
 @pytest.mark.parametrize("m", [0, 2, 5])
