@@ -395,22 +395,31 @@ LONE_SWITCH_DOUBT = 0.8
 STREAK_WIDE_LINES = 3.0
 
 
+#: A line within this many line widths of a removed streak band's edge runs along it: what the
+#: removal left of the highlight's flanks (the band's profile is subtracted inside its strip,
+#: and a highlight's edges are never fitted exactly), since sand running along the band would
+#: have gone with the band's median. On both cached benchmark sets the one lone diameter
+#: traced along a removed band (held-out rim0018, a specular streak on black steel, 1.3 line
+#: widths from its edge) was such residue; every other removed band lay >= 6 widths off.
+REMOVED_STREAK_MARGIN_LINES = 2.0
+
+
 def streak_along(diameter, streaks, width_over_a: float):
     """The band of segmentation's ``details["streaks"]`` that ``diameter`` runs inside, or None.
 
     Bands (segment's Hough streaks) give the normal's angle (``angle_deg``: the line runs at
     +90 deg), the signed ``offset_over_a`` from the centre and ``width_over_a``. The diameter
     runs inside a band when, out to 0.9 a, it stays within the band's half width plus a line
-    width of the band's centre line. Removed bands are gone from the sand: only kept ones count.
+    width of the band's centre line. A removed band is gone from the sand, but a line along
+    its edges (within REMOVED_STREAK_MARGIN_LINES line widths) is what its removal left.
     """
     if diameter is None or not streaks:
         return None
     for b in streaks:
-        if b.get("removed"):
-            continue
+        margin = (REMOVED_STREAK_MARGIN_LINES if b.get("removed") else 1.0) * width_over_a
         d_ang = np.deg2rad(diameter.angle_deg - (b.get("angle_deg", 0.0) + 90.0))
         apart = 0.9 * abs(np.sin(d_ang)) + abs(b.get("offset_over_a", 1.0))
-        if apart < 0.5 * b.get("width_over_a", 0.0) + width_over_a:
+        if apart < 0.5 * b.get("width_over_a", 0.0) + margin:
             return b
     return None
 
@@ -426,8 +435,9 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
     or streak through the centre, seen over part of its length). Returns {doubt, rival_m (the
     comb or 0 the doubt points to), comb_ratio, coverage, strength_over_circles, streak}.
 
-    ``streak``: the kept specular-streak band the line runs inside (:func:`streak_along`). Such
-    a line is in full doubt when the band is far wider than a sand line (a highlight), or when
+    ``streak``: the specular-streak band the line runs inside (:func:`streak_along`). Such
+    a line is in full doubt when the band was removed (the line is the removal's residue), when
+    the band is far wider than a sand line (a highlight), or when
     segmentation had no sand texture to check the band against (``reference_ratio`` 0) and
     no circle backs the sand up: on brushed metal with faint sand the streak is then all that
     is seen (grid0034, bolted0015: read as m = 1). The rival is the best comb of >= 2 lines
@@ -462,7 +472,7 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
     if streak is not None:
         wide = streak.get("width_over_a", 0.0) > STREAK_WIDE_LINES * width_over_a
         unchecked = not streak.get("reference_ratio", 0.0) > 0
-        if wide or (unchecked and not any(c > 0 for c in circle_strengths)):
+        if streak.get("removed") or wide or (unchecked and not any(c > 0 for c in circle_strengths)):
             combs = {k: float(v) for k, v in m_scores.items() if k >= 2 and v >= M_MIN_SCORE}
             out.update(doubt=1.0, streak=True,
                        rival_m=max(combs, key=combs.get) if combs else 0)

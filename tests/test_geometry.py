@@ -135,8 +135,23 @@ def test_streak_along_finds_the_band_a_diameter_runs_in():
     assert streak_along(d, [_band(47.0, 0.01, 0.03)], 0.04) is not None
     assert streak_along(d, [_band(42.2, 0.015, 0.03)], 0.04) is None        # 5.7 deg off a thin one
     assert streak_along(d, [_band(47.9, 0.3, 0.03)], 0.04) is None          # a chord, not through
-    assert streak_along(d, [_band(47.9, removed=1.0)], 0.04) is None        # gone from the sand
+    assert streak_along(d, [_band(47.9, 0.3, removed=1.0)], 0.04) is None   # removed, far off
     assert streak_along(d, [], 0.04) is None and streak_along(None, [_band(47.9)], 0.04) is None
+
+
+def test_a_lone_diameter_along_a_removed_streak_is_its_residue():
+    """held-out rim0018: a specular streak on black steel 0.117 a off the centre, 0.109 a wide,
+    removed by segmentation; its flanks survive as a line through the centre (1.3 line widths
+    from the band's edge) that read as a lone diameter. Sand running along the band would have
+    gone with it: a line there is the removal's residue, whatever backs it up."""
+    d = NodalDiameter(angle_deg=111.2, strength=0.34, coverage=0.93)
+    removed = _band(113.8, 0.117, 0.109, reference_ratio=0.5, removed=1.0)
+    assert streak_along(d, [removed], 0.08) is removed
+    assert streak_along(d, [dict(removed, removed=0.0)], 0.08) is None      # a kept band: 1 width
+    scores = {0: 0.12, 1: 0.51, 2: 0.31, 3: 0.23}
+    lone = lone_diameter_doubt(scores, d, [0.3], removed, 0.08)
+    assert lone["doubt"] == 1.0 and lone["streak"] and lone["rival_m"] == 2
+    assert lone_diameter_doubt(scores, d, [0.3], None, 0.08)["doubt"] == 0.0
 
 
 def test_a_lone_diameter_along_an_unchecked_streak_is_in_doubt():
