@@ -674,8 +674,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     strongly a difference of m_scores counts (P ~ exp(m_sharpness * score)); m_floor: evidence
     floor (relative to the best m) so that no m is ruled out. A pattern is
     ``not_a_single_mode`` when the best hypothesis still leaves a radius more than ``max_z`` sigma off, leaves two strong circles
-    unexplained, or when a strong circle's ellipticity exceeds ``max_ellipticity``; an angular
-    purity below ``min_angular_purity`` only lowers the confidence (x0.5 at purity 0).
+    unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity``, or when a powder
+    reading's angular purity is below ``min_angular_purity``; for heavy sand a low purity only
+    lowers the confidence (x0.5 at purity 0).
 
     verifier: ``[(model, m, n, hub)] -> [(score, phi_deg)]`` (verify.pattern_scores), the
     image's word on the leading labels; two_mode: ``((model, m, n, hub), phi_deg) -> fit``
@@ -825,10 +826,11 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if ell_strong.size and max_ellipticity > ELLIPTICITY_SOFT:
         fit *= 1.0 - 0.5 * min(1.0, max(0.0, (float(ell_strong.max()) - ELLIPTICITY_SOFT)
                                         / (max_ellipticity - ELLIPTICITY_SOFT)))
-    # Angular power outside m's harmonics: grain noise, streaks and lopsided sand put it there
-    # as much as a second mode does (on both cached sets no superposition has purity < 0.33,
-    # while 4 clean modes with all circles right had 0.14-0.19), so it only lowers the
-    # confidence (x0.5 at purity 0); the separability and two-mode tests judge "two modes".
+    # Angular power outside m's harmonics: in thin heavy-sand lines, grain noise, streaks and
+    # lopsided sand put it there as much as a second mode does (on both cached sets no
+    # superposition has purity < 0.33, while 4 clean modes with all circles right had
+    # 0.14-0.19), so it only lowers the confidence (x0.5 at purity 0); the separability and
+    # two-mode tests judge "two modes". Powder readings: see the status below.
     if meas.angular_purity is not None and best_m >= 1 and min_angular_purity > 0:
         fit *= 0.5 + 0.5 * min(1.0, max(0.0, meas.angular_purity / min_angular_purity))
     two = None
@@ -869,6 +871,13 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
                    f"(correlation {two.single:.2f} -> {two.pair:.2f})")
     if pattern_score is not None and pattern_score < PATTERN_MIN:
         why.append(f"the sand does not follow the best mode's nodal pattern (correlation {pattern_score:.2f})")
+    # Powder mounds are broad and smooth, so the valleys between them give a clean angular
+    # profile; a powder reading whose angular power is mostly outside m's harmonics is no
+    # mound pattern (on both cached sets all 12 such readings were wrong, 11 of them heavy sand
+    # read as powder), and not_a_single_mode lets the pipeline try the other polarity.
+    if (meas.particles == "antinodes" and meas.angular_purity is not None and best_m >= 1
+            and meas.angular_purity < min_angular_purity):
+        why.append(f"the powder's angular profile is not a single harmonic (purity {meas.angular_purity:.2f})")
     ell = meas.ellipticity[strong]
     if ell.size and ell.max() > max_ellipticity:
         why.append(f"a nodal circle is elliptical ({ell.max():.2f})")

@@ -158,6 +158,17 @@ def test_impure_angles_lower_the_confidence_but_keep_the_mode():
     assert noisy.confidence == pytest.approx(0.75 * pure.confidence, abs=1e-6)
 
 
+def test_a_powder_reading_with_impure_angles_is_not_a_single_mode():
+    """Powder mounds are broad and smooth: the valleys between them have a clean angular
+    profile, so an impure one is no mound pattern (heavy sand read as powder) and the pipeline
+    should get the chance to read the other polarity."""
+    mode = physics.get_mode("free-plate", 2, 1)
+    kw = dict(m_scores={2: 1.0}, radii_over_a=mode.circle_radii_over_a, particles="antinodes")
+    assert identify(Measurement(**kw, angular_purity=0.5))
+    idf = identify(Measurement(**kw, angular_purity=0.1))
+    assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
 def test_sand_ringing_a_hub_counts_as_sand_at_the_held_centre():
     """A centre-held (0, 1) with a 0.1 a hub: the sand piles on the hub's edge (geometry's hub
     band at ~0.116 a), not in the dead centre, so geometry sees no centre blob; the hub band
