@@ -313,6 +313,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     st.measurement, st.identification = reading.measurement, reading.identification
     res.particles = st.sand.particles
     geom = st.geometry
+    _concentric_rim(st, res)      # rim-only, no camera file: the centre from the nodal circles
     _fill_geometry(res, geom)
     if not geom:
         return finish(getattr(geom, "status", None) or R.STATUS_NO_PATTERN,
@@ -328,6 +329,38 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     if not ident:
         return finish(ident.status, _sentence(ident.reason) or "no single mode fits the pattern")
     return finish()
+
+
+# ----------------------------------------------------- rim-only centre from concentric circles
+
+def _concentric_rim(st: Stages, res: Result) -> None:
+    """A rim-only rectification without a camera file assumed a focal length, which biases the
+    plate centre (~1.3 mm at 30 deg). The nodal circles are concentric with the rim: their
+    ridges (read in the first top view, mapped back to the photo) and the rim's conic fix the
+    vanishing line and the centre with no camera (rectify.concentric). When they agree with the
+    rim, the rectification, plate and mapping blocks are replaced; geometry stays as measured
+    in the first top view (the centre moves by ~1 % of the radius at most).
+    ``details["concentric"]`` says what was used or why not."""
+    rect, geom = st.rect, st.geometry
+    if not geom or rect.method != "rim" or rect.camera is not None or not getattr(geom, "circles", None):
+        return
+    t0 = time.perf_counter()
+    from .geometry import nodal_evidence
+    from .rectify.concentric import nodal_circle_points, rectify_concentric
+
+    width = (getattr(geom, "details", {}) or {}).get("line_width_over_a", 0.03)
+    pts = nodal_circle_points(nodal_evidence(st.sand), st.top, geom.circles,
+                              diameters_deg=[d.angle_deg for d in geom.diameters], width_over_a=width)
+    fit = rectify_concentric(rect, pts, image_size=st.photo.size)
+    res.details["concentric"] = {"used": bool(fit), "reason": fit.reason,
+                                 **{k: v for k, v in fit.details.items() if _small(v) or isinstance(v, dict)}}
+    if fit:
+        st.rect = fit.rect
+        res.rectification = fit.rect.summary()
+        res.plate = _plate_block(fit.rect, st.rig)
+        res.details["mapping"] = _mapping_details(fit.rect)
+        res.details["rectify"] = {k: v for k, v in fit.rect.details.items() if _small(v)}
+    st.timings_ms["concentric"] = round((time.perf_counter() - t0) * 1e3, 2)
 
 
 def analyse(photo, rig=None, camera=None, **kw) -> Result:

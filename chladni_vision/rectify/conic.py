@@ -156,3 +156,175 @@ def circle_poses(C_img, K) -> list[dict]:
                     "center_virtual": (u, v), "radius_virtual": rho, "H_circle_from_img": H / H[2, 2],
                     "circularity": float(abs(Qv[1, 1] - 1) + abs(Qv[0, 1]))})
     return out
+
+
+# ------------------------------------------------------------------ concentric circles (no camera)
+#
+# Two concentric circles of radii 1 and rho are diag(1, 1, -1) and diag(1, 1, -rho^2) =
+# diag(1, 1, -1) + (1 - rho^2) l l^T with l = (0, 0, 1) the line at infinity. Conics map as
+# H^-T C H^-1 and lines as H^-T l, so in a photo every circle concentric with the rim is
+# C_rim + beta l l^T with l the plate plane's vanishing line (the pencil's degenerate member,
+# the line counted twice), beta = 1 - rho^2 for C_rim scaled to -1 at its centre. The centre's
+# image is the pole C_rim^-1 l; l meets C_rim in the imaged circular points (Hartley &
+# Zisserman, 2nd ed., 2.7 and 8.6).
+
+
+def _conditioning(C_rim):
+    """T (px -> conditioned: rim ellipse centre at the origin, unit mean semi-axis) and C_rim in
+    that frame scaled to -1 at the origin (negative inside the rim); None for no ellipse."""
+    e = ellipse_from_conic(C_rim)
+    if e is None:
+        return None
+    s = 0.5 * (e[2] + e[3])
+    T = np.array([[1 / s, 0, -e[0] / s], [0, 1 / s, -e[1] / s], [0, 0, 1.0]])
+    Ti = np.linalg.inv(T)
+    Cq = Ti.T @ np.asarray(C_rim, float) @ Ti
+    if not Cq[2, 2] < 0:
+        Cq = -Cq
+    return T, Cq / -Cq[2, 2]
+
+
+def vanishing_line_from_concentric(C_rim, circles_pts, iters: int = 8):
+    """The plate plane's vanishing line from the rim's conic and points on circles concentric
+    with it (list of (N_k, 2) arrays, px; at least one circle of >= 5 points).
+
+    Each circle is {p: p^T C p + beta_k (l^T p)^2 = 0}, i.e. l^T p = s(p) / sqrt(beta_k) with
+    s(p) = sqrt(-p^T C p) (C negative inside the rim): linear in l for each circle, the circles
+    sharing l and each having its own scale, solved by alternating least squares on conditioned
+    points. Returns dict(line (3,) px frame, unit norm, sign: positive over the plate),
+    beta (per circle, 1 - rho^2 for a true circle), rms (algebraic residual, conditioned units),
+    rms_px (its first-order distance in px), cov_line (3 x 3 covariance of the conditioned line
+    from the residuals, independent points assumed), T) or None when the points give none.
+    """
+    cond = _conditioning(C_rim)
+    if cond is None:
+        return None
+    T, Cq = cond
+    P, S, K = [], [], []
+    for k, pts in enumerate(circles_pts):
+        p = np.asarray(pts, float).reshape(-1, 2)
+        if len(p) < 5:
+            continue
+        ph = np.column_stack((p, np.ones(len(p)))) @ T.T
+        v = -np.sum((ph @ Cq) * ph, axis=1)
+        keep = v > 0                               # inside the rim
+        if keep.sum() < 5:
+            continue
+        P.append(ph[keep])
+        S.append(np.sqrt(v[keep]))
+        K.append(np.full(int(keep.sum()), len(K)))
+    if not P:
+        return None
+    P, S, K = np.vstack(P), np.concatenate(S), np.concatenate(K)
+    nk = int(K.max()) + 1
+    # Start: the line at infinity of a frontal view (every circle's l^T p constant).
+    m = np.array([0.0, 0.0, 1.0])
+    t = np.array([np.mean(S[K == k]) for k in range(nk)])
+    for _ in range(iters):
+        A = P * t[K][:, None]
+        m, *_ = np.linalg.lstsq(A, S, rcond=None)
+        lp = P @ m
+        t = np.array([float(lp[K == k] @ S[K == k]) / max(float(lp[K == k] @ lp[K == k]), 1e-300)
+                      for k in range(nk)])
+        # Fix the split of scale between m and t: t of the first circle = 1 keeps them bounded.
+        m, t = m * t[0], t / t[0]
+    A = P * t[K][:, None]
+    r = A @ m - S
+    dof = max(len(S) - 3 - (nk - 1), 1)
+    sig2 = float(r @ r) / dof
+    try:
+        cov_q = sig2 * np.linalg.inv(A.T @ A)
+    except np.linalg.LinAlgError:
+        return None
+    # The residual's first-order distance: over |grad (t m^T p - s(p))|, grad s = -(C p)_xy / s.
+    g = t[K][:, None] * m[:2] + (P @ Cq)[:, :2] / np.maximum(S, 1e-9)[:, None]
+    rms_px = float(np.sqrt(np.mean((r / np.maximum(np.hypot(*g.T), 1e-9)) ** 2)) / T[0, 0])
+    lp = P @ m
+    # sqrt(beta_k) l = t_k m with l scaled to 1 at the rim's centre (l_3 = 1, conditioned).
+    beta = (t * m[2]) ** 2
+    line = T.T @ m                              # lines map as T^T l (px frame)
+    nrm = float(np.linalg.norm(line))
+    if not np.all(np.isfinite(line)) or nrm == 0:
+        return None
+    if float(lp.mean()) < 0:
+        line = -line
+    return {"line": line / nrm, "line_cond": m, "beta": [float(b) for b in beta], "rms": float(np.sqrt(sig2)),
+            "rms_px": rms_px, "cov_line": cov_q, "T": T, "n_points": int(len(S)), "n_circles": nk}
+
+
+def centre_from_line(C_rim, line) -> tuple | None:
+    """The image of the circle's centre: the pole C^-1 l of the vanishing line (px), or None."""
+    try:
+        c = np.linalg.solve(np.asarray(C_rim, float), np.asarray(line, float))
+    except np.linalg.LinAlgError:
+        return None
+    if abs(c[2]) < 1e-12 * np.linalg.norm(c):
+        return None
+    return float(c[0] / c[2]), float(c[1] / c[2])
+
+
+def rectify_from_line(C_rim, line) -> np.ndarray | None:
+    """px -> circle frame (radii, centre at the origin) from the rim's conic and the vanishing
+    line alone (no camera): H_p sends the line to infinity (an affine image of the plate is
+    left), then the affine map of the rim's ellipse onto the unit circle. Orientation preserving
+    (the frame's rotation is the ellipse's; align it as needed). None when the line cuts the rim."""
+    cond = _conditioning(C_rim)
+    if cond is None:
+        return None
+    T, Cq = cond
+    lq = np.linalg.inv(T).T @ np.asarray(line, float)        # the line in the conditioned frame
+    if abs(lq[2]) < 1e-12:
+        return None
+    lq = lq / lq[2]
+    # The rim's ellipse centre is inside the plate: the line must not meet the rim (real circle
+    # points would mean a hyperbola after H_p).
+    Hp = np.array([[1.0, 0, 0], [0, 1.0, 0], lq])
+    Hpi = np.linalg.inv(Hp)
+    e = ellipse_from_conic(Hpi.T @ Cq @ Hpi)
+    if e is None:
+        return None
+    xc, yc, a, b, th = e
+    c, s_ = math.cos(math.radians(th)), math.sin(math.radians(th))
+    A = np.diag([1.0 / a, 1.0 / b, 1.0]) @ np.array([[c, s_, 0], [-s_, c, 0], [0, 0, 1.0]]) \
+        @ np.array([[1, 0, -xc], [0, 1, -yc], [0, 0, 1.0]])
+    H = A @ Hp @ T
+    return H / H[2, 2]
+
+
+def circular_points(C_rim, line):
+    """The two (complex conjugate) points where the line meets the conic, homogeneous (3,)
+    complex vectors; None when they are real (the line cuts the conic)."""
+    l = np.asarray(line, float)
+    _, _, Vt = np.linalg.svd(l[None, :])
+    a, b = Vt[1], Vt[2]                      # two points spanning the line
+    C = np.asarray(C_rim, float)
+    qa, qab, qb = a @ C @ a, a @ C @ b, b @ C @ b
+    disc = qab * qab - qa * qb
+    if disc >= 0 or qb == 0:
+        return None
+    t = (-qab + 1j * math.sqrt(-disc)) / qb
+    I = a + t * b
+    return I, np.conj(I)
+
+
+def focal_from_line(C_rim, line, principal_point) -> tuple:
+    """(f px, inconsistency) of a pinhole with square pixels and this principal point for which
+    the circular points lie on the image of the absolute conic, w = diag(1, 1, f^2) about the
+    principal point: x^2 + y^2 + f^2 w^2 = 0 (complex: two equations for f^2, least squares).
+    inconsistency = |imaginary part| / |real part| of that equation at the solution (0 for an
+    exact view; large when the line is not the plane's). (None, None) when undetermined (the
+    circular points real, or at infinity: a frontal view)."""
+    pts = circular_points(C_rim, line)
+    if pts is None:
+        return None, None
+    I = pts[0]
+    cx, cy = principal_point
+    x, y, w = I[0] - cx * I[2], I[1] - cy * I[2], I[2]
+    u, v = x * x + y * y, w * w
+    if abs(v) < 1e-300:
+        return None, None
+    f2 = -float(np.real(np.conj(v) * u)) / float(abs(v) ** 2)
+    if not f2 > 0:
+        return None, None
+    res = u + f2 * v
+    return math.sqrt(f2), float(abs(res) / max(abs(u), 1e-300))

@@ -1,0 +1,231 @@
+"""The plate centre from nodal circles concentric with the rim: a rim-only view without a camera.
+
+Without a camera file the rim's pose needs a focal length, and an assumed one biases the plate
+centre (0.4 / 0.9 / 1.3 mm at 10 / 20 / 30 deg, docs/rectification.md). The nodal circles of a
+mode are concentric with the rim, and two concentric circles fix the plane's vanishing line
+with no camera at all (``conic.vanishing_line_from_concentric``): the centre's image is its
+pole, and the line with the rim's conic gives a rectification up to a similarity
+(``conic.rectify_from_line``). The pipeline samples the circles' ridges in its first top view
+(:func:`nodal_circle_points`), maps them back to the photo, and :func:`rectify_concentric`
+re-rectifies when the two centres agree.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ._core import Rectification, apply_h, finish
+from .conic import (centre_from_line, conic_from_ellipse, focal_from_line, rectify_from_line,
+                    vanishing_line_from_concentric)
+
+#: Circles used: inside 0.2-0.85 of the rim (a circle near the rim says little about the line:
+#: beta = 1 - rho^2 -> 0; a small one is a few px), with sand on >= this share of the angles.
+RHO_RANGE = (0.2, 0.85)
+MIN_COVERAGE = 0.6
+#: Nodal circles of real plates are not exactly concentric (mode splitting, an uneven plate or
+#: clamp): an offset of this much of the radius in the plate itself, taken as a systematic term
+#: of the centre's uncertainty (amplified as 1 / (1 - rho^2), like the fit's own offsets).
+PHYSICAL_OFFSET_OVER_A = 0.002
+
+
+@dataclass
+class CirclePoints:
+    """Ridge points of one nodal circle in the photo (px, input frame), from a top view."""
+
+    radius_over_a: float
+    points_px: np.ndarray
+    coverage: float          # share of the sampled angles with a ridge point
+
+
+def nodal_circle_points(evidence, top, circles, *, diameters_deg=(), width_over_a: float = 0.03,
+                        n_angles: int = 360) -> list[CirclePoints]:
+    """Per nodal circle (geometry's NodalCircle: radius_over_a, center_offset_over_a), the
+    sand ridge's centre along 360 radial lines of the top view (weighted mean radius of the
+    evidence above half its height in a band of +-max(1.5 line widths, 0.03 a)), where the ridge is
+    clear of the band's ends and of the nodal diameters, mapped to photo px."""
+    import cv2
+
+    ev = np.asarray(evidence, np.float32)
+    R = float(top.radius_px)
+    cx, cy = map(float, top.center_px)
+    half = max(1.5 * float(width_over_a), 0.03) * R
+    th = np.linspace(0.0, 2 * np.pi, n_angles, endpoint=False)
+    keep_th = np.ones(n_angles, bool)
+    out = []
+    for c in circles:
+        rho = float(c.radius_over_a)
+        if not RHO_RANGE[0] <= rho <= RHO_RANGE[1]:
+            continue
+        off = getattr(c, "center_offset_over_a", (0.0, 0.0)) or (0.0, 0.0)
+        ox, oy = cx + float(off[0]) * R, cy + float(off[1]) * R
+        r0 = rho * R
+        rr = np.arange(r0 - half, r0 + half + 0.25, 0.5)
+        keep_th[:] = True
+        for d in diameters_deg:
+            # Where a diameter crosses the circle its sand fills the band: no ridge to read.
+            dd = np.abs((np.degrees(th) - float(d) + 90.0) % 180.0 - 90.0)
+            keep_th &= dd > np.degrees(1.5 * half / r0)
+        mx = (ox + np.cos(th)[:, None] * rr[None, :]).astype(np.float32)
+        my = (oy + np.sin(th)[:, None] * rr[None, :]).astype(np.float32)
+        prof = cv2.remap(ev, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        base = prof - prof.min(axis=1, keepdims=True)
+        peak = base.max(axis=1)
+        # The ridge above half its height: a pedestal over the whole band would pull the centroid
+        # toward the band's middle, i.e. toward the first pass's centre.
+        w = np.maximum(base - 0.5 * peak[:, None], 0.0)
+        mass = w.sum(axis=1)
+        r_c = (w * rr[None, :]).sum(axis=1) / np.maximum(mass, 1e-12)
+        i_pk = np.argmax(base, axis=1)
+        inner = (i_pk > 1) & (i_pk < len(rr) - 2)
+        strong = peak > 0.3 * np.percentile(peak[keep_th], 90) if keep_th.any() else peak > 0
+        ok = keep_th & inner & strong & (peak > 0)
+        if ok.sum() < 12:
+            continue
+        pts_top = np.c_[ox + np.cos(th[ok]) * r_c[ok], oy + np.sin(th[ok]) * r_c[ok]]
+        out.append(CirclePoints(rho, top.img_from_top(pts_top), float(ok.sum()) / max(int(keep_th.sum()), 1)))
+    return out
+
+
+@dataclass
+class ConcentricFit:
+    """The outcome of :func:`rectify_concentric`: ``rect`` the new rectification (None when not
+    used), ``reason`` why not, ``details`` what was measured (always)."""
+
+    rect: Rectification | None
+    reason: str | None = None
+    details: dict = field(default_factory=dict)
+
+    def __bool__(self) -> bool:
+        return self.rect is not None
+
+
+def _aligned_frame(rect, C_rim, line):
+    """rect's plate frame units from the rim's conic and a vanishing line, rotated to match the
+    old frame over the rim (least squares), or None."""
+    Hc = rectify_from_line(C_rim, line)
+    if Hc is None:
+        return None
+    R = float(rect.radius)
+    t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    c0 = np.asarray(rect.center_mm, float)
+    rim_px = rect.img_from_plate(R * np.c_[np.cos(t), np.sin(t)] + c0)
+    q_old = apply_h(rect.H_plate_from_img, rim_px) - c0
+    q_new = R * apply_h(Hc, rim_px)
+    ang = math.atan2(float(np.sum(q_new[:, 0] * q_old[:, 1] - q_new[:, 1] * q_old[:, 0])),
+                     float(np.sum(q_new[:, 0] * q_old[:, 0] + q_new[:, 1] * q_old[:, 1])))
+    ca, sa = math.cos(ang), math.sin(ang)
+    H = np.array([[R * ca, -R * sa, c0[0]], [R * sa, R * ca, c0[1]], [0, 0, 1.0]]) @ Hc
+    return H / H[2, 2]
+
+
+def _centre_mm(H, C_rim, line):
+    c = centre_from_line(C_rim, line)
+    return None if c is None else apply_h(H, [c])[0]
+
+
+def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
+                       image_size=None) -> ConcentricFit:
+    """Re-rectify a rim-only view without a camera file from the rim's conic and the nodal
+    circles concentric with it (points in photo px, :func:`nodal_circle_points`).
+
+    Used when: the rectification is a rim one without a camera, >= 1 circle is seen on >=
+    MIN_COVERAGE of its angles, the vanishing line misses the rim, and the circles' centre is
+    within 2 sigma of the rim's own (their uncertainties in quadrature). The centre taken is
+    the inverse-variance mean of the two (the rim's uncertainty covers its assumed focal
+    length), its polar the vanishing line; the new frame keeps the old one's rotation (least
+    squares over the rim). ``details["centre_uncertainty_mm"]`` is the combined one; the
+    circles' own is ``details["concentric"]["centre_uncertainty"]``, its parts: ``details["centre_uncertainty_mm"]``: the rim
+    ellipse's centre error (0.3 px + its residual over sqrt(points)), the line's fit (its
+    covariance from the residuals, x sqrt(2) for neighbouring ridge points that are not
+    independent), the rim's low-harmonic edge errors (the centre's shift per px of rim-ellipse
+    error x the rim residual over its traced share) and PHYSICAL_OFFSET_OVER_A / (1 - rho^2), in
+    quadrature. ``image_size`` (w, h): also report the focal length the line implies.
+    """
+    d: dict = {}
+    if not rect or rect.method != "rim" or rect.camera is not None or rect.rim_ellipse_px is None:
+        return ConcentricFit(None, "not a rim-only rectification without a camera", d)
+    use = [c for c in circles if c.coverage >= MIN_COVERAGE and len(c.points_px) >= 12]
+    d["circles_seen"] = len(circles)
+    d["circles_used"] = len(use)
+    if not use:
+        return ConcentricFit(None, f"no nodal circle in {RHO_RANGE} seen on >= {MIN_COVERAGE:.0%} of it", d)
+    C_rim = conic_from_ellipse(rect.rim_ellipse_px)
+    fit = vanishing_line_from_concentric(C_rim, [c.points_px for c in use])
+    if fit is None:
+        return ConcentricFit(None, "the circles give no vanishing line", d)
+    d.update(rms_px=round(fit["rms_px"], 3), n_points=fit["n_points"],
+             beta=[round(b, 4) for b in fit["beta"]],
+             radii_over_a=[round(c.radius_over_a, 4) for c in use])
+    H = _aligned_frame(rect, C_rim, fit["line"])
+    if H is None:
+        return ConcentricFit(None, "the vanishing line meets the rim", d)
+    H_old = rect.H_plate_from_img
+    R = float(rect.radius)
+    c_px = centre_from_line(C_rim, fit["line"])
+    old_c = apply_h(H_old, [c_px])[0] - np.asarray(rect.center_mm)   # the new centre in the old frame
+    shift = float(np.hypot(*old_c))
+    # The fit's part: the conditioned line's covariance propagated to the centre (in mm).
+    w, V = np.linalg.eigh(0.5 * (fit["cov_line"] + fit["cov_line"].T))
+    T = fit["T"]
+    c0 = np.array(rect.center_mm, float)
+    var = 0.0
+    for lam, v in zip(w, V.T):
+        if lam <= 0:
+            continue
+        cm = _centre_mm(H, C_rim, T.T @ (fit["line_cond"] + math.sqrt(lam) * v))
+        if cm is not None:
+            var += float(np.sum((cm - c0) ** 2))
+    line_term = math.sqrt(2.0 * var)
+    # The rim's part: its ellipse centre as the rim path has it, and its shape errors over whole
+    # arcs (each ellipse parameter moved by 1 px, the whole estimate redone).
+    per_px = R / float(rect.plate_radius_px)
+    resid = float(rect.details.get("rim_residual_px") or 0.0)
+    n_rim = 720 * float(rect.details.get("rim_coverage") or 1.0)
+    fit_term = (0.3 + resid / math.sqrt(max(n_rim, 1.0))) * per_px
+    e = np.array(rect.rim_ellipse_px, float)
+    sens2 = 0.0
+    for k in range(4):
+        e2 = e.copy()
+        e2[k] += 1.0
+        C2 = conic_from_ellipse(e2)
+        f2 = vanishing_line_from_concentric(C2, [c.points_px for c in use])
+        c2 = None if f2 is None else centre_from_line(C2, f2["line"])
+        if c2 is not None:
+            sens2 += float(np.sum((apply_h(H, [c2])[0] - c0) ** 2))
+    cover = float(rect.details.get("rim_coverage") or 1.0)
+    arc_term = math.sqrt(sens2) * resid / max(cover, 0.25)
+    rho_eff = max(c.radius_over_a for c in use)
+    phys_term = PHYSICAL_OFFSET_OVER_A * R / (1.0 - min(rho_eff, 0.9) ** 2)
+    unc = math.sqrt(fit_term ** 2 + line_term ** 2 + arc_term ** 2 + phys_term ** 2)
+    old_unc = float(rect.details.get("centre_uncertainty_mm") or 0.0)
+    if image_size is not None:
+        # The focal length this line implies (principal point at the image centre): a check,
+        # not an input (0.8-1.2 x the long side for real phones; undetermined near frontal).
+        wi, hi = image_size
+        f_px, f_bad = focal_from_line(C_rim, fit["line"], ((wi - 1) / 2.0, (hi - 1) / 2.0))
+        d["focal_px_implied"] = None if f_px is None else round(f_px, 1)
+        d["focal_inconsistency"] = None if f_bad is None else round(f_bad, 4)
+    d.update(shift=round(shift, 4), centre_uncertainty=round(unc, 4),
+             centre_uncertainty_parts={"rim": round(fit_term, 4), "line": round(line_term, 4),
+                                       "arcs": round(arc_term, 4), "physical": round(phys_term, 4)},
+             rim_centre_uncertainty=round(old_unc, 4), centre_px=[round(float(c_px[0]), 2), round(float(c_px[1]), 2)])
+    if shift > 2.0 * math.hypot(unc, old_unc):
+        return ConcentricFit(None, f"the circles' centre is {shift:.3g} from the rim's "
+                                   f"(> 2 x {math.hypot(unc, old_unc):.3g})", d)
+    # Two estimates of the centre: the rim's pose with its focal length (old_unc covers the
+    # focal range) and the circles'. Inverse-variance mean, in the photo; the centre fixes the
+    # rectification (its polar is the vanishing line).
+    w_new = 1.0 if not old_unc > 0 else old_unc ** 2 / (old_unc ** 2 + unc ** 2)
+    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * np.asarray(rect.plate_center_px, float)
+    H = _aligned_frame(rect, C_rim, C_rim @ np.array([c_f[0], c_f[1], 1.0]))
+    if H is None:
+        return ConcentricFit(None, "the combined centre gives no rectification", d)
+    unc_f = unc if not old_unc > 0 else 1.0 / math.sqrt(1.0 / unc ** 2 + 1.0 / old_unc ** 2)
+    d.update(weight=round(w_new, 4))
+    det = dict(rect.details)
+    det.update(centre_from="concentric circles", concentric=d, centre_uncertainty_mm=unc_f,
+               centre_uncertainty_rim_mm=old_unc, pose_ambiguous=False)
+    new = finish(replace(rect, H_plate_from_img=H, plate_center_px=None, plate_radius_px=None, details=det))
+    return ConcentricFit(new, None, d)
