@@ -94,18 +94,19 @@ def test_a_line_through_the_rim_gives_no_rectification():
     assert focal_from_line(C, through, K[:2, 2]) == (None, None)
 
 
-def _rim_rect(H, f_assumed, unc=5.9):
+def _rim_rect(H, f_assumed, unc=5.9, wrong_pose=False):
     """The rim path's rectification with an assumed focal length: the conic's pose solution
-    nearest the truth (the one the rim path's symmetry vote would take)."""
+    nearest the truth (the one the rim path's symmetry vote would take), or the other one."""
     C = _rim_conic(H)
     K = np.array([[f_assumed, 0, (SIZE[0] - 1) / 2], [0, f_assumed, (SIZE[1] - 1) / 2], [0, 0, 1.0]])
     truth_c = apply_h(H, [[0.0, 0.0]])[0]
-    sol = min(circle_poses(C, K), key=lambda s: np.hypot(*apply_h(s["H_circle_from_img"], [truth_c])[0]))
+    sol = sorted(circle_poses(C, K), key=lambda s: np.hypot(*apply_h(s["H_circle_from_img"], [truth_c])[0]))[
+        1 if wrong_pose else 0]
     Hp = np.diag([A_MM, A_MM, 1.0]) @ sol["H_circle_from_img"]
     return finish(Rectification(ok=True, method="rim", H_plate_from_img=Hp / Hp[2, 2], radius_mm=A_MM,
                                 rim_ellipse_px=ellipse_from_conic(C),
                                 details={"centre_uncertainty_mm": unc, "rim_residual_px": 0.5,
-                                         "rim_coverage": 1.0}))
+                                         "rim_coverage": 1.0, "focal_px": f_assumed}))
 
 
 def _centre_error_mm(rect, H):
@@ -148,6 +149,23 @@ def test_rectify_concentric_refuses_circles_that_are_not_concentric():
     # A circle seen on too little of its length is not used.
     fit = rectify_concentric(old, [CirclePoints(0.5, _circle_px(H, 0.5 * A_MM, 100), 0.4)])
     assert not fit and fit.details["circles_used"] == 0
+
+
+def test_the_circles_pick_the_rims_other_pose_solution():
+    """The rim's conic has two poses; when the rim path took the wrong one (no symmetry vote, the
+    aim rule failed), the circles' centre agrees with the other one, which is then used."""
+    rng = np.random.default_rng(11)
+    K, H = _scene(25.0, offset_mm=(120.0, 60.0))
+    old = _rim_rect(H, f_assumed=1.05 * K[0, 0], unc=1.5, wrong_pose=True)
+    assert _centre_error_mm(old, H) > 8.0
+    circles = [CirclePoints(r, _circle_px(H, r * A_MM, 360) + rng.normal(0, 0.7, (360, 2)), 1.0)
+               for r in (0.45, 0.7)]
+    fit = rectify_concentric(old, circles, image_size=SIZE)
+    assert fit, fit.reason
+    assert fit.details["rim_pose"] == "the other solution"
+    assert _centre_error_mm(fit.rect, H) < 0.5
+    # Without the image size the pinhole is unknown: the disagreement stands.
+    assert not rectify_concentric(old, circles)
 
 
 def test_nodal_circle_points_follow_the_ridge_not_the_band():

@@ -17,13 +17,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ._core import Rectification, apply_h, finish
-from .conic import (centre_from_line, conic_from_ellipse, focal_from_line, rectify_from_line,
+from .conic import (centre_from_line, circle_poses, conic_from_ellipse, focal_from_line, rectify_from_line,
                     vanishing_line_from_concentric)
 
 #: Circles used: inside 0.2-0.85 of the rim (a circle near the rim says little about the line:
 #: beta = 1 - rho^2 -> 0; a small one is a few px), with sand on >= this share of the angles.
 RHO_RANGE = (0.2, 0.85)
 MIN_COVERAGE = 0.6
+#: Ridge scatter (over the band's half width) beyond which a circle's points are noise: a
+#: ridge read in a band of noise spreads over it (0.58 for uniform noise).
+MAX_SCATTER = 0.25
 #: Nodal circles of real plates are not exactly concentric (mode splitting, an uneven plate or
 #: clamp): an offset of this much of the radius in the plate itself, taken as a systematic term
 #: of the centre's uncertainty (amplified as 1 / (1 - rho^2), like the fit's own offsets).
@@ -37,6 +40,8 @@ class CirclePoints:
     radius_over_a: float
     points_px: np.ndarray
     coverage: float          # share of the sampled angles with a ridge point
+    scatter_over_band: float = 0.0   # robust spread of the ridge about a smooth curve / band half width
+    angles_rad: np.ndarray | None = None   # the top view's angle of each point (for the sectors)
 
 
 def nodal_circle_points(evidence, top, circles, *, diameters_deg=(), width_over_a: float = 0.03,
@@ -83,8 +88,16 @@ def nodal_circle_points(evidence, top, circles, *, diameters_deg=(), width_over_
         ok = keep_th & inner & strong & (peak > 0)
         if ok.sum() < 12:
             continue
-        pts_top = np.c_[ox + np.cos(th[ok]) * r_c[ok], oy + np.sin(th[ok]) * r_c[ok]]
-        out.append(CirclePoints(rho, top.img_from_top(pts_top), float(ok.sum()) / max(int(keep_th.sum()), 1)))
+        # Scatter of the ridge about a smooth curve (harmonics 0-2: a shifted, oval circle): a
+        # sand line gives a small fraction of the band; noise read as a ridge fills the band
+        # (uniform: 0.58 of its half width).
+        tk = th[ok]
+        B = np.column_stack([np.ones_like(tk), np.cos(tk), np.sin(tk), np.cos(2 * tk), np.sin(2 * tk)])
+        dev = r_c[ok] - B @ np.linalg.lstsq(B, r_c[ok], rcond=None)[0]
+        scatter = 1.4826 * float(np.median(np.abs(dev - np.median(dev)))) / half
+        pts_top = np.c_[ox + np.cos(tk) * r_c[ok], oy + np.sin(tk) * r_c[ok]]
+        out.append(CirclePoints(rho, top.img_from_top(pts_top), float(ok.sum()) / max(int(keep_th.sum()), 1),
+                                scatter, tk))
     return out
 
 
@@ -120,6 +133,30 @@ def _aligned_frame(rect, C_rim, line):
     return H / H[2, 2]
 
 
+def _other_pose_centre(rect, C_rim, image_size):
+    """The plate centre (px) of the rim conic's other pose solution under the rim path's
+    pinhole (its focal length, principal point at the image centre), or None."""
+    f = rect.details.get("focal_px")
+    if image_size is None or not f or rect.details.get("frontal"):
+        return None
+    w, h = image_size
+    K = np.array([[f, 0, (w - 1) / 2.0], [0, f, (h - 1) / 2.0], [0, 0, 1.0]])
+    sols = circle_poses(C_rim, K)
+    if len(sols) < 2:
+        return None
+    cs = [apply_h(np.linalg.inv(s_["H_circle_from_img"]), [[0.0, 0.0]])[0] for s_ in sols]
+    cur = np.asarray(rect.plate_center_px, float)
+    return max(cs, key=lambda c: float(np.hypot(*(c - cur))))
+
+
+def _angles(c: CirclePoints) -> np.ndarray:
+    if c.angles_rad is not None:
+        return np.asarray(c.angles_rad)
+    # Points without their top-view angles: the angle about their own mean.
+    d = np.asarray(c.points_px) - np.mean(c.points_px, axis=0)
+    return np.arctan2(d[:, 1], d[:, 0]) % (2 * np.pi)
+
+
 def _centre_mm(H, C_rim, line):
     c = centre_from_line(C_rim, line)
     return None if c is None else apply_h(H, [c])[0]
@@ -146,7 +183,8 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     d: dict = {}
     if not rect or rect.method != "rim" or rect.camera is not None or rect.rim_ellipse_px is None:
         return ConcentricFit(None, "not a rim-only rectification without a camera", d)
-    use = [c for c in circles if c.coverage >= MIN_COVERAGE and len(c.points_px) >= 12]
+    use = [c for c in circles if c.coverage >= MIN_COVERAGE and len(c.points_px) >= 12
+           and c.scatter_over_band <= MAX_SCATTER]
     d["circles_seen"] = len(circles)
     d["circles_used"] = len(use)
     if not use:
@@ -166,18 +204,20 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     c_px = centre_from_line(C_rim, fit["line"])
     old_c = apply_h(H_old, [c_px])[0] - np.asarray(rect.center_mm)   # the new centre in the old frame
     shift = float(np.hypot(*old_c))
-    # The fit's part: the conditioned line's covariance propagated to the centre (in mm).
-    w, V = np.linalg.eigh(0.5 * (fit["cov_line"] + fit["cov_line"].T))
-    T = fit["T"]
+    # The fit's part: a delete-a-sector jackknife over 8 sectors of the top view's angle (the
+    # ridge points' errors are correlated along the line, so their residual understates it).
     c0 = np.array(rect.center_mm, float)
-    var = 0.0
-    for lam, v in zip(w, V.T):
-        if lam <= 0:
-            continue
-        cm = _centre_mm(H, C_rim, T.T @ (fit["line_cond"] + math.sqrt(lam) * v))
-        if cm is not None:
-            var += float(np.sum((cm - c0) ** 2))
-    line_term = math.sqrt(2.0 * var)
+    reps = []
+    for k in range(8):
+        sub = [c.points_px[(np.floor(_angles(c) / (np.pi / 4)) % 8) != k] for c in use]
+        fk = vanishing_line_from_concentric(C_rim, sub)
+        ck = None if fk is None else _centre_mm(H, C_rim, fk["line"])
+        if ck is not None:
+            reps.append(ck)
+    if len(reps) < 6:
+        return ConcentricFit(None, "the circles' sectors give no stable centre", d)
+    reps = np.asarray(reps)
+    line_term = math.sqrt((len(reps) - 1) / len(reps) * float(np.sum((reps - reps.mean(axis=0)) ** 2)))
     # The rim's part: its ellipse centre as the rim path has it, and its shape errors over whole
     # arcs (each ellipse parameter moved by 1 px, the whole estimate redone).
     per_px = R / float(rect.plate_radius_px)
@@ -210,15 +250,24 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     d.update(shift=round(shift, 4), centre_uncertainty=round(unc, 4),
              centre_uncertainty_parts={"rim": round(fit_term, 4), "line": round(line_term, 4),
                                        "arcs": round(arc_term, 4), "physical": round(phys_term, 4)},
-             rim_centre_uncertainty=round(old_unc, 4), centre_px=[round(float(c_px[0]), 2), round(float(c_px[1]), 2)])
+             rim_centre_uncertainty=round(old_unc, 4), centre_px=[round(float(c_px[0]), 2), round(float(c_px[1]), 2)],
+             rim_centre_px=[round(float(v), 2) for v in rect.plate_center_px])
+    rim_c = np.asarray(rect.plate_center_px, float)
     if shift > 2.0 * math.hypot(unc, old_unc):
-        return ConcentricFit(None, f"the circles' centre is {shift:.3g} from the rim's "
-                                   f"(> 2 x {math.hypot(unc, old_unc):.3g})", d)
+        # The rim's conic has two pose solutions; the rim path chose one by the pattern's
+        # symmetry or the aim. The circles decide between them (as a clamp ring's edge does).
+        alt = _other_pose_centre(rect, C_rim, image_size)
+        alt_shift = None if alt is None else float(np.hypot(*(apply_h(H_old, [c_px])[0] - apply_h(H_old, [alt])[0])))
+        if alt_shift is None or alt_shift > 2.0 * math.hypot(unc, old_unc):
+            return ConcentricFit(None, f"the circles' centre is {shift:.3g} from the rim's "
+                                       f"(> 2 x {math.hypot(unc, old_unc):.3g})", d)
+        rim_c = alt
+        d.update(rim_pose="the other solution", alt_shift=round(alt_shift, 4))
     # Two estimates of the centre: the rim's pose with its focal length (old_unc covers the
     # focal range) and the circles'. Inverse-variance mean, in the photo; the centre fixes the
     # rectification (its polar is the vanishing line).
     w_new = 1.0 if not old_unc > 0 else old_unc ** 2 / (old_unc ** 2 + unc ** 2)
-    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * np.asarray(rect.plate_center_px, float)
+    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * rim_c
     H = _aligned_frame(rect, C_rim, C_rim @ np.array([c_f[0], c_f[1], 1.0]))
     if H is None:
         return ConcentricFit(None, "the combined centre gives no rectification", d)
