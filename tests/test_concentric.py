@@ -149,6 +149,9 @@ def test_rectify_concentric_refuses_circles_that_are_not_concentric():
     # A circle seen on too little of its length is not used.
     fit = rectify_concentric(old, [CirclePoints(0.5, _circle_px(H, 0.5 * A_MM, 100), 0.4)])
     assert not fit and fit.details["circles_used"] == 0
+    # Nor one whose ridge scatters over the band (noise read as a ridge).
+    fit = rectify_concentric(old, [CirclePoints(0.5, _circle_px(H, 0.5 * A_MM, 360), 1.0, 0.4)])
+    assert not fit and fit.details["circles_used"] == 0
 
 
 def test_the_circles_pick_the_rims_other_pose_solution():
@@ -188,6 +191,10 @@ def test_nodal_circle_points_follow_the_ridge_not_the_band():
     # No point where the diameter crosses the ring.
     ang = np.degrees(np.arctan2(cp.points_px[:, 1] - cy, cp.points_px[:, 0] - cx)) % 180.0
     assert np.min(np.minimum(ang, 180.0 - ang)) > 3.0
+    assert cp.scatter_over_band < 0.1
+    # Noise alone: what passes as a ridge scatters over the band.
+    noise = nodal_circle_points(rng.uniform(0.0, 1.0, r.shape).astype(np.float32), top, [circ])
+    assert all(c.scatter_over_band > 0.25 for c in noise)
     # Circles outside 0.2-0.85 a are not read.
     assert nodal_circle_points(ev, top, [SimpleNamespace(radius_over_a=0.93, center_offset_over_a=(0, 0))]) == []
 

@@ -25,8 +25,8 @@ from .conic import (centre_from_line, circle_poses, conic_from_ellipse, focal_fr
 RHO_RANGE = (0.2, 0.85)
 MIN_COVERAGE = 0.6
 #: Ridge scatter (over the band's half width) beyond which a circle's points are noise: a
-#: ridge read in a band of noise spreads over it (0.58 for uniform noise).
-MAX_SCATTER = 0.25
+#: ridge read in a band of noise spreads over it (0.5-0.7 for noise, 0.05-0.32 for sand lines).
+MAX_SCATTER = 0.35
 #: Nodal circles of real plates are not exactly concentric (mode splitting, an uneven plate or
 #: clamp): an offset of this much of the radius in the plate itself, taken as a systematic term
 #: of the centre's uncertainty (amplified as 1 / (1 - rho^2), like the fit's own offsets).
@@ -48,7 +48,7 @@ def nodal_circle_points(evidence, top, circles, *, diameters_deg=(), width_over_
                         n_angles: int = 360) -> list[CirclePoints]:
     """Per nodal circle (geometry's NodalCircle: radius_over_a, center_offset_over_a), the
     sand ridge's centre along 360 radial lines of the top view (weighted mean radius of the
-    evidence above half its height in a band of +-max(1.5 line widths, 0.03 a)), where the ridge is
+    highest peak's lobe above half its height in a band of +-max(1.5 line widths, 0.03 a)), where the ridge is
     clear of the band's ends and of the nodal diameters, mapped to photo px."""
     import cv2
 
@@ -77,12 +77,18 @@ def nodal_circle_points(evidence, top, circles, *, diameters_deg=(), width_over_
         prof = cv2.remap(ev, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         base = prof - prof.min(axis=1, keepdims=True)
         peak = base.max(axis=1)
-        # The ridge above half its height: a pedestal over the whole band would pull the centroid
-        # toward the band's middle, i.e. toward the first pass's centre.
-        w = np.maximum(base - 0.5 * peak[:, None], 0.0)
-        mass = w.sum(axis=1)
-        r_c = (w * rr[None, :]).sum(axis=1) / np.maximum(mass, 1e-12)
         i_pk = np.argmax(base, axis=1)
+        # The centroid of the highest peak's own lobe above half its height: a pedestal over
+        # the whole band, or many noise peaks, would pull it toward the band's middle, i.e.
+        # toward the first pass's centre (noise must scatter, to be told from a line).
+        idx = np.arange(len(rr))
+        above = base > 0.5 * peak[:, None]
+        left = np.maximum.accumulate(np.where(above, -1, idx[None, :]), axis=1)
+        right = np.minimum.accumulate(np.where(above, len(rr), idx[None, :])[:, ::-1], axis=1)[:, ::-1]
+        rows = np.arange(len(th))
+        lobe = (idx[None, :] > left[rows, i_pk][:, None]) & (idx[None, :] < right[rows, i_pk][:, None])
+        w = np.where(lobe, base - 0.5 * peak[:, None], 0.0)
+        r_c = (w * rr[None, :]).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-12)
         inner = (i_pk > 1) & (i_pk < len(rr) - 2)
         strong = peak > 0.3 * np.percentile(peak[keep_th], 90) if keep_th.any() else peak > 0
         ok = keep_th & inner & strong & (peak > 0)
@@ -168,17 +174,19 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     circles concentric with it (points in photo px, :func:`nodal_circle_points`).
 
     Used when: the rectification is a rim one without a camera, >= 1 circle is seen on >=
-    MIN_COVERAGE of its angles, the vanishing line misses the rim, and the circles' centre is
-    within 2 sigma of the rim's own (their uncertainties in quadrature). The centre taken is
-    the inverse-variance mean of the two (the rim's uncertainty covers its assumed focal
-    length), its polar the vanishing line; the new frame keeps the old one's rotation (least
-    squares over the rim). ``details["centre_uncertainty_mm"]`` is the combined one; the
-    circles' own is ``details["concentric"]["centre_uncertainty"]``, its parts: ``details["centre_uncertainty_mm"]``: the rim
-    ellipse's centre error (0.3 px + its residual over sqrt(points)), the line's fit (its
-    covariance from the residuals, x sqrt(2) for neighbouring ridge points that are not
-    independent), the rim's low-harmonic edge errors (the centre's shift per px of rim-ellipse
-    error x the rim residual over its traced share) and PHYSICAL_OFFSET_OVER_A / (1 - rho^2), in
-    quadrature. ``image_size`` (w, h): also report the focal length the line implies.
+    MIN_COVERAGE of its angles with a ridge scatter <= MAX_SCATTER, the vanishing line misses
+    the rim, and the circles' centre is within 2 sigma of the rim's own (their uncertainties in
+    quadrature) or, failing that, of the rim conic's other pose solution under the rim path's
+    pinhole (needs ``image_size`` (w, h), which also reports the focal length the line
+    implies). The centre taken is the inverse-variance mean of the two (the rim's uncertainty
+    covers its assumed focal length), its polar the vanishing line; the new frame keeps the old
+    one's rotation (least squares over the rim). ``details["centre_uncertainty_mm"]`` is the
+    combined uncertainty; the circles' own, ``details["concentric"]["centre_uncertainty"]``,
+    adds in quadrature: the rim ellipse's centre error (0.3 px + its residual over
+    sqrt(points)), the line's fit (a delete-a-sector jackknife over 8 sectors: the ridge's
+    errors are correlated along it), the rim's low-harmonic edge errors (the centre's shift
+    per px of rim-ellipse error x the rim residual over its traced share) and
+    PHYSICAL_OFFSET_OVER_A / (1 - rho^2) (real nodal circles are not exactly concentric).
     """
     d: dict = {}
     if not rect or rect.method != "rim" or rect.camera is not None or rect.rim_ellipse_px is None:
@@ -188,7 +196,7 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     d["circles_seen"] = len(circles)
     d["circles_used"] = len(use)
     if not use:
-        return ConcentricFit(None, f"no nodal circle in {RHO_RANGE} seen on >= {MIN_COVERAGE:.0%} of it", d)
+        return ConcentricFit(None, f"no clean nodal circle in {RHO_RANGE} a seen on >= {MIN_COVERAGE:.0%} of it", d)
     C_rim = conic_from_ellipse(rect.rim_ellipse_px)
     fit = vanishing_line_from_concentric(C_rim, [c.points_px for c in use])
     if fit is None:
