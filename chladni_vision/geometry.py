@@ -762,14 +762,90 @@ def circle_sand_probability(peak_over_line: float, mask_fraction: float) -> floa
 # ------------------------------------------------------------------------------- measure
 
 def nodal_evidence(sand) -> np.ndarray:
-    """The map whose ridges are the nodal lines: the sand density for heavy sand on the nodes;
-    for light powder on the antinodes, the valleys between the mounds: 1 - sqrt(density) (the
-    root makes the flat-bottomed valleys between steep mounds more V-shaped), 0 off the plate."""
+    """The map whose ridges are the nodal lines, 0 off the plate: the sand density for heavy
+    sand on the nodes; for light powder on the antinodes, :func:`powder_evidence`."""
     if sand.particles != "antinodes":
         return sand.density
-    e = 1.0 - np.sqrt(np.clip(sand.density, 0, 1))
-    e[~sand.plate_mask] = 0
-    return e.astype(np.float32)
+    return powder_evidence(sand.density, sand.plate_mask, sand.details or {})
+
+
+#: Powder evidence (powder_evidence), in units of the mound width (segment's
+#: details["width_over_a"]): the opening disc's diameter (what is thinner is no mound) and the
+#: distance from a mound at which the evidence saturates.
+POWDER_OPEN_OF_WIDTH = 0.35
+POWDER_RAMP_OF_WIDTH = 2.0
+#: Beyond this radius (over a) powder against a free edge's rim (an antinode there) counts as a
+#: mound however thin the rim margin leaves it ...
+POWDER_RIM_BAND_OVER_A = 0.94
+#: ... and from here (fading in over 0.03 a) faint powder lowers the evidence as it is.
+POWDER_RIM_FADE_OVER_A = 0.90
+
+
+@functools.lru_cache(maxsize=4)
+def _radius_map(shape, cx: float, cy: float, R: float) -> np.ndarray:
+    """r / a on a grid (a function of the geometry alone: cached, read-only)."""
+    yy, xx = np.ogrid[:shape[0], :shape[1]]
+    r = np.hypot((xx - cx).astype(np.float32), (yy - cy).astype(np.float32)) / np.float32(R)
+    r.flags.writeable = False
+    return r
+
+
+def powder_evidence(density, plate, details=None) -> np.ndarray:
+    """Nodal evidence of light powder on the antinodes: the distance from the nearest mound.
+
+    The powder's density grows with |w|, so the nodal lines are the zero set midway between
+    mounds, and a bare band between two mounds says nothing of where in it the line runs but
+    that. The evidence is therefore a tent over each bare band, rising linearly with the
+    distance from the nearest mound (saturating at POWDER_RAMP_OF_WIDTH mound widths), its
+    ridge the medial line between neighbouring mounds (the nodal diameters between the 2m
+    sectors, the circles between the rings). Mounds are wide: the mound mask is taken after a
+    grey opening with a disc of POWDER_OPEN_OF_WIDTH mound widths, which removes what is thinner
+    (turned or brushed plate texture, scratches, stray grains) and would otherwise split a bare
+    band in two. At a free edge the rim is an antinode and its powder hugs the rim, thinner than
+    the opening once the rim margin has cut it: beyond POWDER_RIM_BAND_OVER_A the plain density
+    marks mounds, and near the rim the faint powder lowers the evidence as it is.
+
+    density: segment's density (float in [0, 1]); plate: the analysed disc (bool); details:
+    segment's details (``width_over_a``, ``threshold``, ``work_radius_px``, ``work_scale``; the
+    radius falls back on the plate's area). Returns float32 of the density's shape.
+    """
+    import cv2
+
+    details = details or {}
+    H, W = density.shape
+    R = float(details.get("work_radius_px", 0.0)) / max(float(details.get("work_scale", 1.0)), 1e-9)
+    if not R > 0:
+        R = float(np.sqrt(max(np.count_nonzero(plate), 1) / np.pi))
+    # (half grid: mounds and the bands between them are >= ~0.02 a wide)
+    hw = ((W + 1) // 2, (H + 1) // 2)
+    raw = cv2.resize(np.ascontiguousarray(density, np.float32), hw, interpolation=cv2.INTER_AREA)
+    ph = cv2.resize(plate.astype(np.uint8), hw, interpolation=cv2.INTER_NEAREST)
+    mo = cv2.moments(ph, binaryImage=True)
+    if mo["m00"] <= 0:
+        return np.zeros((H, W), np.float32)
+    Rh = 0.5 * R
+    r = _radius_map(raw.shape, round(mo["m10"] / mo["m00"], 1), round(mo["m01"] / mo["m00"], 1), round(Rh, 1))
+    width = float(np.clip(details.get("width_over_a", 0.05), 0.03, 0.12))
+    k = max(3, int(round(POWDER_OPEN_OF_WIDTH * width * Rh)) | 1)
+    opened = cv2.morphologyEx(raw, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    t = float(details.get("threshold", 0.3))
+    mound = opened > t
+    rim = r > POWDER_RIM_BAND_OVER_A
+    mound[rim] |= raw[rim] > t
+    # A mound has no bare core (a dense heap's core can come out hollow when the background rides
+    # up on it): bare holes smaller than a mound are filled.
+    bare = (~mound).astype(np.uint8)
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(bare, connectivity=4)
+    small = stats[:, cv2.CC_STAT_AREA] < np.pi * (width * Rh) ** 2
+    if small[1:].any():
+        bare[small[lab] & (lab > 0)] = 0
+    dist = cv2.distanceTransform(bare, cv2.DIST_L2, 3)
+    e = np.minimum(dist / max(POWDER_RAMP_OF_WIDTH * width * Rh, 1.0), 1.0)
+    fade = np.clip((r - POWDER_RIM_FADE_OVER_A) / 0.03, 0.0, 1.0)
+    e *= 1.0 - fade * np.sqrt(np.clip(raw, 0.0, 1.0))
+    e = cv2.resize(e.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+    e[~plate] = 0
+    return e
 
 
 #: Rim cue calibration (see _rim_is_nodal): centre and slope of the logistic in the rim score,

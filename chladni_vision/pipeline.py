@@ -419,12 +419,20 @@ def _other_sand(sand, image, top):
 #: width of the sand) are lines, never powder mounds (which fill much of the gap between two
 #: nodal lines: >= 0.04 a on every powder render measured): no second reading for them.
 THIN_LINES_OVER_A = 0.035
-#: Pattern score (verify.pattern_scores' correlation) from which a reading's clean mode is
-#: trusted as it is, and which the other reading must reach to replace it.
+#: Pattern score (verify.pattern_scores' correlation) that the other reading's clean mode must
+#: reach to replace the first one.
 POLARITY_TRUST = 0.2
+#: A heavy-sand reading of wide lines is taken as it is only from this pattern score on: below
+#: it the powder reading is tried too (powder read as heavy sand finds a mode in its mounds that
+#: scores 0.2-0.35 on the benchmark renders, one whose mode is right scores more).
+POLARITY_CHECK_BELOW = 0.35
 #: How much higher the other reading's pattern score must be to replace a reading that did give
-#: a clean mode (a powder pattern read as heavy sand also finds some mode in its mounds).
+#: a clean mode: a powder reading replaces heavy sand's by a little (the powder evidence scores a
+#: heavy-sand photo below its sand reading, 0.07-0.6 lower on every benchmark render), heavy sand
+#: replaces powder's only by much (a powder pattern read as heavy sand also finds some mode in
+#: its mounds, e.g. 0.55-0.64 on two held-out renders).
 POLARITY_SWITCH_MARGIN = 0.3
+POLARITY_SWITCH_MARGIN_TO_POWDER = 0.05
 #: Factor on the confidence of a mode found in the other reading: P(label | reading) times a
 #: polarity that was in doubt (two competing readings, no calibrated prior between them).
 POLARITY_SWITCH_CONFIDENCE = 0.5
@@ -435,25 +443,31 @@ def _clean(reading) -> bool:
 
 
 def polarity_unsure(sand, reading) -> bool:
-    """Whether to read the sand with the other polarity too: only when the segmentation's own
+    """Whether to read the sand with the other polarity too. Always for powder: segmentation's
+    "antinodes" is the doubtful call (powder is right 41-45 % of the time, and the distance
+    evidence between mounds also finds a mode in the bare plate between heavy-sand lines). For
+    heavy sand only when its lines are as wide as powder mounds (>= THIN_LINES_OVER_A) and its
     reading explains the pattern poorly (no clean mode, or a pattern score below
-    POLARITY_TRUST) and its polarity is not beyond doubt (powder, or sand whose lines are at
-    least as wide as a powder mound). Photos whose mode is clear pay nothing."""
-    if _clean(reading) and reading.pattern_score >= POLARITY_TRUST:
-        return False
+    POLARITY_CHECK_BELOW). Photos of thin lines or a clear mode pay nothing."""
     if sand.particles == "antinodes":
         return True
+    if _clean(reading) and reading.pattern_score >= POLARITY_CHECK_BELOW:
+        return False
     return float(sand.details.get("width_over_a", 1.0)) >= THIN_LINES_OVER_A
 
 
 def better_reading(first: Reading, second: Reading) -> Reading:
     """The segmentation's reading (``first``) unless ``second`` gives a clean mode whose pattern
-    score reaches POLARITY_TRUST and beats first's: by anything when first gave no clean mode,
-    by POLARITY_SWITCH_MARGIN when it did. A powder pattern's valleys follow its mode's nodal
-    lines and its mounds do not, and vice versa for heavy sand."""
+    score reaches POLARITY_TRUST and beats first's: by anything when first gave no clean mode;
+    when it did, by POLARITY_SWITCH_MARGIN_TO_POWDER for a powder ``second``, by
+    POLARITY_SWITCH_MARGIN for a heavy-sand one. A powder pattern's valleys follow its mode's
+    nodal lines and its mounds do not, and vice versa for heavy sand."""
     if not _clean(second) or second.pattern_score < POLARITY_TRUST:
         return first
-    margin = POLARITY_SWITCH_MARGIN if _clean(first) else 0.0
+    margin = 0.0
+    if _clean(first):
+        margin = POLARITY_SWITCH_MARGIN_TO_POWDER if second.sand.particles == "antinodes" \
+            else POLARITY_SWITCH_MARGIN
     return second if second.pattern_score > first.pattern_score + margin else first
 
 

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from chladni_vision.identify import STATUS_NOT_A_MODE, STATUS_OK, Identification
-from chladni_vision.pipeline import (POLARITY_SWITCH_MARGIN, POLARITY_TRUST, Reading, _other_sand, _read,
-                                     better_reading, polarity_unsure, run_stages)
+from chladni_vision.pipeline import (POLARITY_CHECK_BELOW, POLARITY_SWITCH_MARGIN, POLARITY_SWITCH_MARGIN_TO_POWDER,
+                                     POLARITY_TRUST, Reading, _other_sand, _read, better_reading, polarity_unsure,
+                                     run_stages)
 from chladni_vision.segment import SandMask, segment
 
 
@@ -25,9 +26,17 @@ def _reading(particles, status, pattern_score, m=2, n=3):
 
 
 def test_better_reading_keeps_a_clean_mode_unless_clearly_beaten():
-    first = _reading("nodes", STATUS_OK, 0.10)
-    assert better_reading(first, _reading("antinodes", STATUS_OK, 0.10 + POLARITY_SWITCH_MARGIN - 0.02)) is first
-    second = _reading("antinodes", STATUS_OK, 0.10 + POLARITY_SWITCH_MARGIN + 0.02)
+    # heavy sand replaces a clean powder reading only by a wide margin ...
+    first = _reading("antinodes", STATUS_OK, 0.30)
+    assert better_reading(first, _reading("nodes", STATUS_OK, 0.30 + POLARITY_SWITCH_MARGIN - 0.02)) is first
+    second = _reading("nodes", STATUS_OK, 0.30 + POLARITY_SWITCH_MARGIN + 0.02)
+    assert better_reading(first, second) is second
+    # ... powder replaces a clean heavy-sand reading by a little
+    assert POLARITY_SWITCH_MARGIN_TO_POWDER < POLARITY_SWITCH_MARGIN
+    first = _reading("nodes", STATUS_OK, 0.30)
+    assert better_reading(first, _reading("antinodes", STATUS_OK, 0.30 + POLARITY_SWITCH_MARGIN_TO_POWDER - 0.02)) \
+        is first
+    second = _reading("antinodes", STATUS_OK, 0.30 + POLARITY_SWITCH_MARGIN_TO_POWDER + 0.02)
     assert better_reading(first, second) is second
 
 
@@ -44,15 +53,18 @@ def test_better_reading_rescues_a_reading_without_a_clean_mode():
 
 
 def test_polarity_unsure_only_for_poor_readings_of_doubtful_polarity():
-    good = _reading("nodes", STATUS_OK, POLARITY_TRUST + 0.05)
+    good = _reading("nodes", STATUS_OK, POLARITY_CHECK_BELOW + 0.05)
     poor = _reading("nodes", STATUS_NOT_A_MODE, 0.4)
-    low = _reading("nodes", STATUS_OK, POLARITY_TRUST - 0.05)
+    low = _reading("nodes", STATUS_OK, POLARITY_CHECK_BELOW - 0.05)
     assert not polarity_unsure(_sand("nodes", 0.06), good)
-    assert not polarity_unsure(_sand("antinodes", 0.06), good)
     assert polarity_unsure(_sand("nodes", 0.06), poor)
     assert polarity_unsure(_sand("nodes", 0.06), low)
-    assert polarity_unsure(_sand("antinodes", 0.02), poor)
     assert not polarity_unsure(_sand("nodes", 0.02), poor)     # thin lines: heavy sand beyond doubt
+    assert not polarity_unsure(_sand("nodes", 0.02), low)
+    # segmentation's "antinodes" is always checked, however good its reading
+    for reading in (good, poor, low):
+        assert polarity_unsure(_sand("antinodes", 0.06), reading)
+        assert polarity_unsure(_sand("antinodes", 0.02), reading)
 
 
 @pytest.mark.slow

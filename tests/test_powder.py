@@ -1,0 +1,119 @@
+"""Light powder on the antinodes: the nodal evidence between the mounds (geometry.powder_evidence)
+and the readings built on it."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chladni_vision.geometry import measure, nodal_evidence, powder_evidence, radial_profile
+from chladni_vision.segment import SandMask, plate_mask, segment
+
+from sandbed import sand_top_view
+
+SIZE, R = 401, 180.0
+C = ((SIZE - 1) / 2, (SIZE - 1) / 2)
+DETAILS = {"width_over_a": 0.08, "threshold": 0.3}
+
+
+def _r():
+    yy, xx = np.mgrid[:SIZE, :SIZE]
+    return np.hypot(xx - C[0], yy - C[1]) / R
+
+
+def _ring(r, r0, half_width):
+    return np.exp(-((r - r0) / half_width) ** 2)
+
+
+def _profile(e, plate):
+    r, p = radial_profile(e, C, R, valid=plate)
+    return np.asarray(r), np.asarray(p)
+
+
+def test_ridge_is_midway_between_mound_rings_and_ignores_thin_texture():
+    # Mound rings at 0.35 a and 0.65 a (the nodal circle midway, at 0.5 a) and a thin bright ring
+    # of plate texture (a turned groove, 0.03 a wide) right on the node: the opening says it is no
+    # mound, and the evidence peaks once, at the node.
+    r = _r()
+    plate = plate_mask((SIZE, SIZE), C, R)
+    d = _ring(r, 0.35, 0.05) + _ring(r, 0.65, 0.05) + 0.9 * _ring(r, 0.5, 0.015)
+    d = np.clip(d, 0, 1).astype(np.float32) * plate
+    rr, p = _profile(powder_evidence(d, plate, {**DETAILS, "width_over_a": 0.12}), plate)
+    sel = (rr > 0.38) & (rr < 0.62)
+    assert abs(rr[sel][np.nanargmax(p[sel])] - 0.5) < 0.01
+    at_node = p[np.argmin(np.abs(rr - 0.5))]
+    assert at_node > 0.97 * np.nanmax(p[sel])
+    # a tent: well below its ridge halfway to a mound
+    assert p[np.argmin(np.abs(rr - 0.43))] < 0.8 * at_node
+
+
+def test_free_edge_powder_against_the_rim_closes_the_outer_band():
+    # A free edge is an antinode: its powder hugs the rim. Faint as the rim margin leaves it, it
+    # lowers the evidence there, so the outer nodal circle (midway between the ring at 0.6 a and
+    # the rim) is a ridge that falls off toward the rim.
+    r = _r()
+    plate = plate_mask((SIZE, SIZE), C, R)
+    d = _ring(r, 0.6, 0.05) + _ring(r, 1.0, 0.02)
+    d = np.clip(d, 0, 1).astype(np.float32) * plate
+    rr, p = _profile(powder_evidence(d, plate, DETAILS), plate)
+    sel = (rr > 0.7) & (rr < 0.97)
+    peak = rr[sel][np.nanargmax(p[sel])]
+    assert 0.76 < peak < 0.86
+    assert p[np.argmin(np.abs(rr - 0.975))] < 0.8 * np.nanmax(p[sel])
+    # a clamped edge (a node: no powder at the rim) leaves the band open up to the rim
+    d2 = np.clip(_ring(r, 0.6, 0.05), 0, 1).astype(np.float32) * plate
+    rr, p2 = _profile(powder_evidence(d2, plate, DETAILS), plate)
+    assert p2[np.argmin(np.abs(rr - 0.975))] > 0.95 * np.nanmax(p2[(rr > 0.7) & (rr < 0.985)])
+
+
+def test_thin_powder_is_a_mound_only_against_the_rim():
+    # A ring thinner than the opening: plate texture inside the plate, but the rim margin's cut of
+    # a free edge's rim powder beyond POWDER_RIM_BAND_OVER_A, where it stays a mound (evidence 0).
+    from chladni_vision.geometry import POWDER_RIM_BAND_OVER_A
+
+    r = _r()
+    plate = plate_mask((SIZE, SIZE), C, R)
+    wide = {**DETAILS, "width_over_a": 0.12}
+    rim_r = 0.5 * (POWDER_RIM_BAND_OVER_A + 0.985)
+    d = _ring(r, 0.5, 0.008) + _ring(r, 0.2, 0.08) + _ring(r, rim_r, 0.008)
+    d = np.clip(d, 0, 1).astype(np.float32) * plate
+    rr, p = _profile(powder_evidence(d, plate, wide), plate)
+    assert p[np.argmin(np.abs(rr - 0.5))] > 0.5
+    assert p[np.argmin(np.abs(rr - rim_r))] < 0.1
+
+
+def test_nodal_evidence_dispatches_on_the_particles():
+    plate = plate_mask((SIZE, SIZE), C, R)
+    d = (np.clip(_ring(_r(), 0.5, 0.05), 0, 1) * plate).astype(np.float32)
+    sand = SandMask(ok=True, reason=None, density=d, mask=d > 0.3, plate_mask=plate, particles="nodes",
+                    coverage=0.1, details=dict(DETAILS))
+    assert nodal_evidence(sand) is d
+    powder = SandMask(**{**sand.__dict__, "particles": "antinodes"})
+    e = nodal_evidence(powder)
+    assert e.shape == d.shape and e.dtype == np.float32
+    assert e[~plate].max() == 0.0 and e[plate].max() == pytest.approx(1.0, abs=1e-3)
+    # no segment details (a hand-made SandMask): the radius comes from the plate's area
+    bare = SandMask(**{**sand.__dict__, "particles": "antinodes", "details": {}})
+    assert np.abs(nodal_evidence(bare) - e).mean() < 0.05
+
+
+def _turned_texture(img, c, R, period_over_a=0.03, amplitude=14.0):
+    """Concentric grooves of a turned plate (bright, thin), as on brass or aluminium discs."""
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    grooves = np.clip(np.cos(2 * np.pi * r / period_over_a), 0.7, 1.0) - 0.7
+    return np.clip(img + amplitude / 0.3 * grooves * (r < 1), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("model,m,n", [("clamped-plate", 3, 2), ("clamped-plate", 1, 2)])
+def test_powder_circles_on_a_turned_plate(model, m, n):
+    # Powder on a plate with turned grooves: the grooves pass the density threshold between the
+    # mounds; the circles must still be the nodal ones, midway between the mound rings.
+    img, c, R_px, truth = sand_top_view(model, m, n, 12.0, size=400, particles="antinodes",
+                                        n_grains=60000, seed=3)
+    img = _turned_texture(img, c, R_px)
+    sand = segment(img, c, R_px, particles="antinodes")
+    geom = measure(sand, c, R_px)
+    got = [ci.radius_over_a for ci in geom.circles]
+    assert len(got) == len(truth["circles"]), (got, truth["circles"])
+    assert np.max(np.abs(np.subtract(got, truth["circles"]))) < 0.03
+    assert geom.m == m
