@@ -766,7 +766,19 @@ def nodal_evidence(sand) -> np.ndarray:
     sand on the nodes; for light powder on the antinodes, :func:`powder_evidence`."""
     if sand.particles != "antinodes":
         return sand.density
-    return powder_evidence(sand.density, sand.plate_mask, sand.details or {})
+    d = sand.details or {}
+    # (one reading asks for it two to four times: measure, its centre search, the pattern check)
+    key = (id(sand.density), sand.density.__array_interface__["data"][0], sand.density.shape,
+           id(sand.plate_mask), float(sand.density[::41, ::41].sum()),
+           *(d.get(k) for k in ("width_over_a", "threshold", "work_radius_px", "work_scale")))
+    if _EVIDENCE_CACHE.get("key") != key:
+        e = powder_evidence(sand.density, sand.plate_mask, d)
+        e.flags.writeable = False           # shared by the callers
+        _EVIDENCE_CACHE.update(key=key, evidence=e)
+    return _EVIDENCE_CACHE["evidence"]
+
+
+_EVIDENCE_CACHE: dict = {}
 
 
 #: Powder evidence (powder_evidence), in units of the mound width (segment's

@@ -91,6 +91,10 @@ def test_nodal_evidence_dispatches_on_the_particles():
     e = nodal_evidence(powder)
     assert e.shape == d.shape and e.dtype == np.float32
     assert e[~plate].max() == 0.0 and e[plate].max() == pytest.approx(1.0, abs=1e-3)
+    # one evidence per reading, shared read-only by its callers; another reading gets its own
+    assert nodal_evidence(powder) is e and not e.flags.writeable
+    other = SandMask(**{**powder.__dict__, "density": np.ascontiguousarray(d[::-1])})
+    assert np.abs(nodal_evidence(other) - e[::-1]).max() < 0.05 and nodal_evidence(other) is not e
     # no segment details (a hand-made SandMask): the radius comes from the plate's area
     bare = SandMask(**{**sand.__dict__, "particles": "antinodes", "details": {}})
     assert np.abs(nodal_evidence(bare) - e).mean() < 0.05
