@@ -342,7 +342,7 @@ def _concentric_rim(st: Stages, res: Result) -> None:
     in the first top view (the centre moves by ~1 % of the radius at most).
     ``details["concentric"]`` says what was used or why not."""
     rect, geom = st.rect, st.geometry
-    if not geom or rect.method != "rim" or rect.camera is not None or not getattr(geom, "circles", None):
+    if not geom or rect.method != "rim" or not getattr(geom, "circles", None):
         return
     t0 = time.perf_counter()
     from .geometry import nodal_evidence

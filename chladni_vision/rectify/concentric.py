@@ -16,8 +16,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._core import Rectification, apply_h, finish
-from .conic import (centre_from_line, circle_poses, conic_from_ellipse, focal_from_line, rectify_from_line,
+from ._core import Rectification, apply_h, distort_px, finish, undistort_px
+from .conic import (centre_from_line, circle_poses, conic_from_ellipse, fit_conic, focal_from_line, rectify_from_line,
                     vanishing_line_from_concentric)
 
 #: Circles used: inside 0.2-0.85 of the rim (a circle near the rim says little about the line:
@@ -121,22 +121,34 @@ class ConcentricFit:
 
 
 def _aligned_frame(rect, C_rim, line):
-    """rect's plate frame units from the rim's conic and a vanishing line, rotated to match the
-    old frame over the rim (least squares), or None."""
+    """rect's plate frame units from the rim's conic and a vanishing line (both in undistorted
+    px), rotated to match the old frame over the rim (least squares), or None."""
     Hc = rectify_from_line(C_rim, line)
     if Hc is None:
         return None
     R = float(rect.radius)
     t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
     c0 = np.asarray(rect.center_mm, float)
-    rim_px = rect.img_from_plate(R * np.c_[np.cos(t), np.sin(t)] + c0)
-    q_old = apply_h(rect.H_plate_from_img, rim_px) - c0
-    q_new = R * apply_h(Hc, rim_px)
+    rim_u = apply_h(np.linalg.inv(rect.H_plate_from_img), R * np.c_[np.cos(t), np.sin(t)] + c0)
+    q_old = R * np.c_[np.cos(t), np.sin(t)]
+    q_new = R * apply_h(Hc, rim_u)
     ang = math.atan2(float(np.sum(q_new[:, 0] * q_old[:, 1] - q_new[:, 1] * q_old[:, 0])),
                      float(np.sum(q_new[:, 0] * q_old[:, 0] + q_new[:, 1] * q_old[:, 1])))
     ca, sa = math.cos(ang), math.sin(ang)
     H = np.array([[R * ca, -R * sa, c0[0]], [R * sa, R * ca, c0[1]], [0, 0, 1.0]]) @ Hc
     return H / H[2, 2]
+
+
+def _rim_conic_u(rect) -> np.ndarray:
+    """The rim's conic in undistorted px, exactly as the rectification has it (its circle of
+    radius R about the centre, mapped by H): the distorted photo's ellipse is not a conic of the
+    undistorted frame."""
+    R = float(rect.radius)
+    cx, cy = map(float, rect.center_mm)
+    Cp = np.array([[1.0, 0, -cx], [0, 1.0, -cy], [-cx, -cy, cx * cx + cy * cy - R * R]])
+    H = rect.H_plate_from_img
+    C = H.T @ Cp @ H
+    return C / np.linalg.norm(C)
 
 
 def _other_pose_centre(rect, C_rim, image_size):
@@ -189,14 +201,16 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     PHYSICAL_OFFSET_OVER_A / (1 - rho^2) (real nodal circles are not exactly concentric).
     """
     d: dict = {}
-    if not rect or rect.method != "rim" or rect.camera is not None or rect.rim_ellipse_px is None:
-        return ConcentricFit(None, "not a rim-only rectification without a camera", d)
+    if not rect or rect.method != "rim" or rect.rim_ellipse_px is None:
+        return ConcentricFit(None, "not a rim-only rectification", d)
     use = [c for c in circles if c.coverage >= MIN_COVERAGE and len(c.points_px) >= 12
            and c.scatter_over_band <= MAX_SCATTER]
     d["circles_seen"] = len(circles)
     d["circles_used"] = len(use)
     if not use:
         return ConcentricFit(None, f"no clean nodal circle in {RHO_RANGE} a seen on >= {MIN_COVERAGE:.0%} of it", d)
+    if rect.camera is not None:
+        return _concentric_with_camera(rect, use, d)
     C_rim = conic_from_ellipse(rect.rim_ellipse_px)
     fit = vanishing_line_from_concentric(C_rim, [c.points_px for c in use])
     if fit is None:
@@ -272,10 +286,95 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
         rim_c = alt
         d.update(rim_pose="the other solution", alt_shift=round(alt_shift, 4))
     # Two estimates of the centre: the rim's pose with its focal length (old_unc covers the
-    # focal range) and the circles'. Inverse-variance mean, in the photo; the centre fixes the
-    # rectification (its polar is the vanishing line).
+    # focal range) and the circles'.
+    return _combined(rect, C_rim, c_px, rim_c, unc, old_unc, d)
+
+
+def _pose_centre(pts_u, K, normal):
+    """The image (undistorted px) of the centre of the circle through pts_u for the camera K,
+    the conic's pose solution nearest ``normal``; (centre, normal) or None."""
+    C = fit_conic(pts_u)
+    poses = [] if C is None else circle_poses(C, K)
+    if not poses:
+        return None
+    p = max(poses, key=lambda o: float(o["normal"] @ normal))
+    return apply_h(np.linalg.inv(p["H_circle_from_img"]), [[0.0, 0.0]])[0], p["normal"]
+
+
+def _concentric_with_camera(rect, use, d) -> ConcentricFit:
+    """A rim-only view WITH a camera file: each nodal circle's own pose (its conic and the
+    camera's K, the solution nearest the rim's normal) puts the plate centre's image where that
+    circle's centre is, wherever the rim's edge was pulled (sand heaped on a clamped rim, a
+    shadow): the rim enters only through the pose choice. Per circle, a delete-a-sector
+    jackknife (8 sectors) gives its error; the circles' inverse-variance mean (its spread
+    scaled up when the circles disagree beyond their errors), a 0.3 px systematic ridge bias
+    and PHYSICAL_OFFSET_OVER_A of the radius give the circles' uncertainty. Combined with the
+    rim's centre as without a camera (inverse variance when within 2 sigma of it)."""
+    cam = rect.camera
+    K = np.asarray(cam.K, float)
+    C_rim = _rim_conic_u(rect)
+    H_old = rect.H_plate_from_img
+    c0 = np.asarray(rect.center_mm, float)
+    rim_c = apply_h(np.linalg.inv(H_old), [c0])[0]
+    rim_poses = circle_poses(C_rim, K)
+    if not rim_poses:
+        return ConcentricFit(None, "the rim's conic gives no pose", d)
+    # The rim's pose as the rectification has it: the solution whose centre is its centre.
+    n_rim = min(rim_poses, key=lambda o: float(np.hypot(*(apply_h(np.linalg.inv(o["H_circle_from_img"]),
+                                                                  [[0.0, 0.0]])[0] - rim_c))))["normal"]
+    if rect.details.get("frontal"):
+        n_rim = np.array([0.0, 0.0, 1.0])
+    cs, vs = [], []
+    for c in use:
+        q = undistort_px(c.points_px, cam)
+        r0 = _pose_centre(q, K, n_rim)
+        if r0 is None:
+            continue
+        sect = np.floor(_angles(c) / (np.pi / 4)) % 8
+        reps = [r for k in range(8) if np.sum(sect != k) >= 12
+                for r in [_pose_centre(q[sect != k], K, n_rim)] if r is not None]
+        if len(reps) < 6:
+            continue
+        reps_mm = apply_h(H_old, [r[0] for r in reps])
+        var = (len(reps_mm) - 1) / len(reps_mm) * float(np.sum((reps_mm - reps_mm.mean(axis=0)) ** 2))
+        cs.append(apply_h(H_old, [r0[0]])[0])
+        vs.append(max(var, 1e-12))
+    if not cs:
+        return ConcentricFit(None, "the circles give no pose", d)
+    cs, w = np.asarray(cs), 1.0 / np.asarray(vs)
+    c_mm = (w[:, None] * cs).sum(axis=0) / w.sum()
+    line_var = 1.0 / w.sum()
+    if len(cs) > 1:
+        # Circles that disagree beyond their own errors (mode splitting, a bad ridge): the
+        # spread counts.
+        chi2 = float(np.sum(w * np.sum((cs - c_mm) ** 2, axis=1))) / (2 * (len(cs) - 1))
+        line_var *= max(1.0, chi2)
+    R = float(rect.radius)
+    per_px = R / float(rect.plate_radius_px)
+    sys_term = 0.3 * per_px
+    phys_term = PHYSICAL_OFFSET_OVER_A * R
+    unc = math.sqrt(line_var + sys_term ** 2 + phys_term ** 2)
+    old_unc = float(rect.details.get("centre_uncertainty_mm") or 0.0)
+    shift = float(np.hypot(*(c_mm - c0)))
+    c_px = apply_h(np.linalg.inv(H_old), [c_mm])[0]
+    d.update(method="circle poses (camera)", shift=round(shift, 4), centre_uncertainty=round(unc, 4),
+             centre_uncertainty_parts={"circles": round(math.sqrt(line_var), 4), "ridge": round(sys_term, 4),
+                                       "physical": round(phys_term, 4)},
+             rim_centre_uncertainty=round(old_unc, 4),
+             centre_px=[round(float(v), 2) for v in distort_px([c_px], cam)[0]],
+             rim_centre_px=[round(float(v), 2) for v in rect.plate_center_px],
+             radii_over_a=[round(c.radius_over_a, 4) for c in use])
+    if shift > 2.0 * math.hypot(unc, old_unc):
+        return ConcentricFit(None, f"the circles' centre is {shift:.3g} from the rim's "
+                                   f"(> 2 x {math.hypot(unc, old_unc):.3g})", d)
+    return _combined(rect, C_rim, c_px, rim_c, unc, old_unc, d)
+
+
+def _combined(rect, C_rim, c_px, rim_c, unc, old_unc, d) -> ConcentricFit:
+    """Inverse-variance mean of the circles' centre and the rim's (undistorted px); the centre
+    fixes the rectification (its polar is the vanishing line)."""
     w_new = 1.0 if not old_unc > 0 else old_unc ** 2 / (old_unc ** 2 + unc ** 2)
-    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * rim_c
+    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * np.asarray(rim_c)
     H = _aligned_frame(rect, C_rim, C_rim @ np.array([c_f[0], c_f[1], 1.0]))
     if H is None:
         return ConcentricFit(None, "the combined centre gives no rectification", d)
