@@ -132,9 +132,7 @@ def test_rectify_concentric_removes_the_focal_bias():
     p = apply_h(H, [[0.0, -A_MM]])
     a_old, a_new = (math.degrees(math.atan2(*r.plate_from_img(p)[0][::-1])) for r in (old, new))
     assert abs((a_new - a_old + 180) % 360 - 180) < 1.0
-    # Only a camera-less rim rectification is touched.
-    cam = SimpleNamespace(K=K, dist=np.zeros(5))
-    assert not rectify_concentric(Rectification(**{**old.__dict__, "camera": cam}), circles)
+    # Only a rim rectification is touched.
     assert not rectify_concentric(Rectification(**{**old.__dict__, "method": "markers"}), circles)
 
 
@@ -169,6 +167,46 @@ def test_the_circles_pick_the_rims_other_pose_solution():
     assert _centre_error_mm(fit.rect, H) < 0.5
     # Without the image size the pinhole is unknown: the disagreement stands.
     assert not rectify_concentric(old, circles)
+
+
+def _rim_rect_camera(H, K, push_px=10.0, unc=2.0):
+    """A rim path's rectification WITH the camera (no focal bias), whose rim edge was pushed
+    inward by push_px over half its length (a clamped rim's heap of sand): the pose solution
+    nearest the truth, its centre off by the pull."""
+    a = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    truth_c = apply_h(H, [[0.0, 0.0]])[0]
+    p = _circle_px(H, A_MM, 720)
+    d = p - truth_c
+    pull = push_px * np.clip(np.cos(a - 1.0), 0.0, None)
+    C = fit_conic(p - pull[:, None] * d / np.hypot(*d.T)[:, None])
+    sol = min(circle_poses(C, K), key=lambda s: np.hypot(*apply_h(s["H_circle_from_img"], [truth_c])[0]))
+    Hp = np.diag([A_MM, A_MM, 1.0]) @ sol["H_circle_from_img"]
+    cam = SimpleNamespace(K=K, dist=np.zeros(5))
+    return finish(Rectification(ok=True, method="rim", H_plate_from_img=Hp / Hp[2, 2], radius_mm=A_MM, camera=cam,
+                                rim_ellipse_px=ellipse_from_conic(C),
+                                details={"centre_uncertainty_mm": unc, "rim_residual_px": 1.5, "rim_coverage": 0.7}))
+
+
+@pytest.mark.parametrize("tilt", [15.0, 35.0])
+def test_with_a_camera_the_circles_own_poses_undo_a_pulled_rim(tilt):
+    rng = np.random.default_rng(17)
+    K, H = _scene(tilt)
+    old = _rim_rect_camera(H, K)
+    assert _centre_error_mm(old, H) > 0.6            # the sand band's pull on the rim
+    circles = [CirclePoints(r, _circle_px(H, r * A_MM, 360) + rng.normal(0, 0.7, (360, 2)), 1.0)
+               for r in (0.42, 0.68)]
+    fit = rectify_concentric(old, circles, image_size=SIZE)
+    assert fit, fit.reason
+    assert fit.details["method"] == "circle poses (camera)"
+    err = _centre_error_mm(fit.rect, H)
+    assert err < 0.25
+    unc = fit.rect.details["centre_uncertainty_mm"]
+    assert err < unc < 0.6 < old.details["centre_uncertainty_mm"]
+    # A circle 0.05 a off the plate's centre is refused.
+    a = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    off = apply_h(H, 0.5 * A_MM * np.c_[np.cos(a), np.sin(a)] + [0.05 * A_MM, 0.0])
+    bad = rectify_concentric(_rim_rect_camera(H, K, push_px=0.0, unc=0.3), [CirclePoints(0.5, off, 1.0)])
+    assert not bad and "from the rim's" in bad.reason
 
 
 def test_nodal_circle_points_follow_the_ridge_not_the_band():
@@ -222,6 +260,8 @@ def test_pipeline_rim_only_without_camera_uses_the_nodal_circles():
     err_mm = np.hypot(*(np.asarray(res.plate["center_px"]) - rend.truth["plate"]["center_px"])) / px_per_mm
     assert err_mm < 0.8                       # 1.18 mm with the assumed focal length alone
     assert err_mm < res.details["rectify"]["centre_uncertainty_mm"]
-    # With the camera file nothing changes: no concentric step.
-    st_cam = run_stages(grey, rig=rend.rig, camera=rend.camera)
-    assert "concentric" not in st_cam.result.details
+    # With the camera file the circles' own poses are used, and stay as close.
+    res_cam = run_stages(grey, rig=rend.rig, camera=rend.camera).result
+    assert res_cam.details["concentric"]["used"] is True
+    err_cam = np.hypot(*(np.asarray(res_cam.plate["center_px"]) - rend.truth["plate"]["center_px"])) / px_per_mm
+    assert err_cam < 0.3 and err_cam < res_cam.details["rectify"]["centre_uncertainty_mm"]

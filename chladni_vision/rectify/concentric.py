@@ -17,8 +17,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ._core import Rectification, apply_h, distort_px, finish, undistort_px
-from .conic import (centre_from_line, circle_poses, conic_from_ellipse, fit_conic, focal_from_line, rectify_from_line,
-                    vanishing_line_from_concentric)
+from .conic import (centre_from_line, circle_poses, conic_from_ellipse, ellipse_distance, ellipse_from_conic,
+                    fit_conic, focal_from_line, rectify_from_line, vanishing_line_from_concentric)
 
 #: Circles used: inside 0.2-0.85 of the rim (a circle near the rim says little about the line:
 #: beta = 1 - rho^2 -> 0; a small one is a few px), with sand on >= this share of the angles.
@@ -31,6 +31,8 @@ MAX_SCATTER = 0.35
 #: clamp): an offset of this much of the radius in the plate itself, taken as a systematic term
 #: of the centre's uncertainty (amplified as 1 / (1 - rho^2), like the fit's own offsets).
 PHYSICAL_OFFSET_OVER_A = 0.002
+#: With a camera: a circle is used when its own plane normal's jackknife spread is below this (deg).
+MAX_NORMAL_SD_DEG = 1.0
 
 
 @dataclass
@@ -292,13 +294,30 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
 
 def _pose_centre(pts_u, K, normal):
     """The image (undistorted px) of the centre of the circle through pts_u for the camera K,
-    the conic's pose solution nearest ``normal``; (centre, normal) or None."""
+    the conic's pose solution nearest ``normal``: (centre, frontal centre, tilt_deg, b_px,
+    residual_px) or None. The frontal centre (the ellipse's own centre, the pole of the image's
+    line at infinity) is where a frontal view would put it: the pose moves the centre from there
+    in proportion to its tilt, which a small circle's shape resolves poorly."""
     C = fit_conic(pts_u)
-    poses = [] if C is None else circle_poses(C, K)
+    e = None if C is None else ellipse_from_conic(C)
+    poses = [] if e is None else circle_poses(C, K)
     if not poses:
         return None
     p = max(poses, key=lambda o: float(o["normal"] @ normal))
-    return apply_h(np.linalg.inv(p["H_circle_from_img"]), [[0.0, 0.0]])[0], p["normal"]
+    c = apply_h(np.linalg.inv(p["H_circle_from_img"]), [[0.0, 0.0]])[0]
+    resid = float(np.sqrt(np.mean(ellipse_distance(e, pts_u) ** 2)))
+    return c, np.array(e[:2]), float(p["tilt_deg"]), float(e[3]), resid, p["normal"]
+
+
+def _tilt_noise_term(r, n_pts):
+    """How far (undistorted px) the noise of the circle's tilt moves its centre: the whole
+    shift from the frontal centre scaled by tilt noise / tilt, as the rim path reckons it
+    (0.2 px systematic edge error + residual / sqrt(points) in the ellipse's shape)."""
+    c, c_front, tilt_deg, b_px, resid, _ = r
+    sig = 0.2 + resid / math.sqrt(max(n_pts, 1))
+    th = math.radians(tilt_deg)
+    dth = min(math.sqrt(2 * sig / max(b_px, 1.0)), sig / max(b_px * math.sin(th), 1e-9))
+    return float(np.hypot(*(c - c_front))) * min(1.0, dth / max(th, 1e-9))
 
 
 def _concentric_with_camera(rect, use, d) -> ConcentricFit:
@@ -312,6 +331,7 @@ def _concentric_with_camera(rect, use, d) -> ConcentricFit:
     rim's centre as without a camera (inverse variance when within 2 sigma of it)."""
     cam = rect.camera
     K = np.asarray(cam.K, float)
+    R = float(rect.radius)
     C_rim = _rim_conic_u(rect)
     H_old = rect.H_plate_from_img
     c0 = np.asarray(rect.center_mm, float)
@@ -324,7 +344,7 @@ def _concentric_with_camera(rect, use, d) -> ConcentricFit:
                                                                   [[0.0, 0.0]])[0] - rim_c))))["normal"]
     if rect.details.get("frontal"):
         n_rim = np.array([0.0, 0.0, 1.0])
-    cs, vs = [], []
+    cs, vs, angs = [], [], []
     for c in use:
         q = undistort_px(c.points_px, cam)
         r0 = _pose_centre(q, K, n_rim)
@@ -335,12 +355,23 @@ def _concentric_with_camera(rect, use, d) -> ConcentricFit:
                 for r in [_pose_centre(q[sect != k], K, n_rim)] if r is not None]
         if len(reps) < 6:
             continue
+        # A circle whose own plane is poorly fixed by its ridge (ragged ridges in noise read
+        # 5-25 deg off the rim's on near-frontal bench photos) would carry that tilt into its
+        # centre: the normal's jackknife spread must be small.
+        nr = np.asarray([r[5] for r in reps])
+        n_sd = math.degrees(math.sqrt((len(nr) - 1) / len(nr) * float(np.sum((nr - nr.mean(axis=0)) ** 2))))
+        angs.append(round(n_sd, 2))
+        if n_sd > MAX_NORMAL_SD_DEG:
+            continue
         reps_mm = apply_h(H_old, [r[0] for r in reps])
         var = (len(reps_mm) - 1) / len(reps_mm) * float(np.sum((reps_mm - reps_mm.mean(axis=0)) ** 2))
+        # Near frontal a circle's own tilt is noise: its share of the centre's error (mm).
+        tilt_mm = _tilt_noise_term(r0, len(q)) * R / float(rect.plate_radius_px)
         cs.append(apply_h(H_old, [r0[0]])[0])
-        vs.append(max(var, 1e-12))
+        vs.append(max(var + tilt_mm ** 2, 1e-12))
+    d["normal_sd_deg"] = angs
     if not cs:
-        return ConcentricFit(None, "the circles give no pose", d)
+        return ConcentricFit(None, f"no circle's own plane fixed within {MAX_NORMAL_SD_DEG} deg", d)
     cs, w = np.asarray(cs), 1.0 / np.asarray(vs)
     c_mm = (w[:, None] * cs).sum(axis=0) / w.sum()
     line_var = 1.0 / w.sum()
@@ -349,7 +380,6 @@ def _concentric_with_camera(rect, use, d) -> ConcentricFit:
         # spread counts.
         chi2 = float(np.sum(w * np.sum((cs - c_mm) ** 2, axis=1))) / (2 * (len(cs) - 1))
         line_var *= max(1.0, chi2)
-    R = float(rect.radius)
     per_px = R / float(rect.plate_radius_px)
     sys_term = 0.3 * per_px
     phys_term = PHYSICAL_OFFSET_OVER_A * R
