@@ -305,3 +305,19 @@ def test_near_frontal_tilt_is_kept_when_the_rim_resolves_it(tilt, seed, frontal)
     truth_c = np.array(r.truth["plate"]["center_px"])
     assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.0      # px (5.0 before)
     assert abs(rect.details["tilt_deg"] - tilt) < 0.5
+
+
+def test_focal_term_keeps_the_chosen_pose_near_frontal():
+    """Without a camera the centre's focal-length term is taken GIVEN the pose choice: at 3 deg,
+    aimed off the plate, the aim rule under f x 0.8 / 1.2 took the conic's other solution (the
+    pattern had chosen), 7.6 mm of "focal" term that was the pose ambiguity (reported apart)."""
+    cam = synthetic.default_camera((1200, 900))
+    sc = synthetic.Scene(model="free-plate", m=3, n=1, camera=cam, pose=synthetic.Pose(
+        tilt_deg=3.0, tilt_azimuth_deg=35, roll_deg=7, target_mm=(40.0, -30.0), fill=0.9))
+    r = synthetic.render(sc, seed=1)
+    rect = rectify_rim(r.decoded(), None, radius_mm=150.0)
+    d = rect.details
+    assert rect and d["pose_choice"] == "point symmetry of the pattern" and d["alternative_center_shift"] > 4.0
+    assert d["centre_uncertainty_focal"] < 1.0                         # mm (7.55 before)
+    c_err, _ = _errors(r, rect)
+    assert c_err < 2.0 * d["centre_uncertainty_mm"] < 2.0

@@ -1302,14 +1302,19 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     # How far the centre moves over the focal length's range (same pose rule), in plate units.
     focal_term = 0.0
     if focal_rel is not None and not details.get("frontal"):
+        # Given the pose choice: under each focal length the solution nearest the chosen one (the
+        # aim rule here took the OTHER solution of near-frontal views whose pattern had chosen,
+        # 7-9 mm of "focal" term that was the pose ambiguity, reported apart).
+        c_sel = apply_h(np.linalg.inv(H), [[0.0, 0.0]])[0]
         for fr in focal_rel:
             Kf = K.copy()
             Kf[0, 0] *= fr
             Kf[1, 1] *= fr
-            sf = _pose_for(C, Kf, others)
-            if sf is not None:
-                cf = apply_h(np.linalg.inv(sf["H_circle_from_img"]), [[0.0, 0.0]])
-                focal_term = max(focal_term, float(np.hypot(*apply_h(H, cf)[0])))
+            sols_f, k_f, mis_f = _best_pose(C, Kf, others)
+            if sols_f:
+                cfs = [apply_h(np.linalg.inv(s_["H_circle_from_img"]), [[0.0, 0.0]])[0] for s_ in sols_f]
+                cf = cfs[k_f] if mis_f is not None else min(cfs, key=lambda c_: float(np.hypot(*(c_ - c_sel))))
+                focal_term = max(focal_term, float(np.hypot(*apply_h(H, [cf])[0])))
         details["centre_uncertainty_focal"] = focal_term
     details["centre_uncertainty_tilt"] = tilt_term
     # Edge errors along whole arcs (sand heaped on the rim, a shadow, a bevel) move the centre
