@@ -313,7 +313,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     st.measurement, st.identification = reading.measurement, reading.identification
     res.particles = st.sand.particles
     geom = st.geometry
-    _concentric_rim(st, res)      # rim-only, no camera file: the centre from the nodal circles
+    _concentric_rim(st, res)      # rim-only: the plate centre from the nodal circles
     _fill_geometry(res, geom)
     if not geom:
         return finish(getattr(geom, "status", None) or R.STATUS_NO_PATTERN,
@@ -334,12 +334,14 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
 # ----------------------------------------------------- rim-only centre from concentric circles
 
 def _concentric_rim(st: Stages, res: Result) -> None:
-    """A rim-only rectification without a camera file assumed a focal length, which biases the
-    plate centre (~1.3 mm at 30 deg). The nodal circles are concentric with the rim: their
-    ridges (read in the first top view, mapped back to the photo) and the rim's conic fix the
-    vanishing line and the centre with no camera (rectify.concentric). When they agree with the
-    rim, the rectification, plate and mapping blocks are replaced; geometry stays as measured
-    in the first top view (the centre moves by ~1 % of the radius at most).
+    """Rim-only rectifications: the nodal circles are concentric with the rim. Without a camera
+    file the rim's pose assumed a focal length, which biases the plate centre (~1.3 mm at 30
+    deg): the circles' ridges (read in the first top view, mapped back to the photo) and the
+    rim's conic fix the vanishing line and the centre with no camera. With a camera file each
+    circle's own pose puts the centre where the circles' is, wherever sand heaped on the rim or
+    a shadow pulled the rim's edge (rectify.concentric). When they agree with the rim, the
+    rectification, plate and mapping blocks are replaced; geometry stays as measured in the
+    first top view (the centre moves by ~1 % of the radius at most).
     ``details["concentric"]`` says what was used or why not."""
     rect, geom = st.rect, st.geometry
     if not geom or rect.method != "rim" or not getattr(geom, "circles", None):

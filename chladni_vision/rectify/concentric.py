@@ -7,7 +7,8 @@ with no camera at all (``conic.vanishing_line_from_concentric``): the centre's i
 pole, and the line with the rim's conic gives a rectification up to a similarity
 (``conic.rectify_from_line``). The pipeline samples the circles' ridges in its first top view
 (:func:`nodal_circle_points`), maps them back to the photo, and :func:`rectify_concentric`
-re-rectifies when the two centres agree.
+re-rectifies when the two centres agree. With a camera file the focal length is known and each
+circle's own pose gives the centre, free of the rim's edge errors (a clamped rim's heap of sand).
 """
 from __future__ import annotations
 
@@ -184,10 +185,11 @@ def _centre_mm(H, C_rim, line):
 
 def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
                        image_size=None) -> ConcentricFit:
-    """Re-rectify a rim-only view without a camera file from the rim's conic and the nodal
-    circles concentric with it (points in photo px, :func:`nodal_circle_points`).
+    """Re-rectify a rim-only view from the rim's conic and the nodal circles concentric with it
+    (points in photo px, :func:`nodal_circle_points`). With a camera file: each circle's own
+    pose (:func:`_concentric_with_camera`). Without one, as follows.
 
-    Used when: the rectification is a rim one without a camera, >= 1 circle is seen on >=
+    Used when: the rectification is a rim one, >= 1 circle is seen on >=
     MIN_COVERAGE of its angles with a ridge scatter <= MAX_SCATTER, the vanishing line misses
     the rim, and the circles' centre is within 2 sigma of the rim's own (their uncertainties in
     quadrature) or, failing that, of the rim conic's other pose solution under the rim path's
