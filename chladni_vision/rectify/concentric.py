@@ -7,7 +7,8 @@ with no camera at all (``conic.vanishing_line_from_concentric``): the centre's i
 pole, and the line with the rim's conic gives a rectification up to a similarity
 (``conic.rectify_from_line``). The pipeline samples the circles' ridges in its first top view
 (:func:`nodal_circle_points`), maps them back to the photo, and :func:`rectify_concentric`
-re-rectifies when the two centres agree.
+re-rectifies when the two centres agree. With a camera file the focal length is known and each
+circle's own pose gives the centre, free of the rim's edge errors (a clamped rim's heap of sand).
 """
 from __future__ import annotations
 
@@ -16,9 +17,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._core import Rectification, apply_h, finish
-from .conic import (centre_from_line, circle_poses, conic_from_ellipse, focal_from_line, rectify_from_line,
-                    vanishing_line_from_concentric)
+from ._core import Rectification, apply_h, distort_px, finish, undistort_px
+from .conic import (centre_from_line, circle_poses, conic_from_ellipse, ellipse_distance, ellipse_from_conic,
+                    fit_conic, focal_from_line, rectify_from_line, vanishing_line_from_concentric)
 
 #: Circles used: inside 0.2-0.85 of the rim (a circle near the rim says little about the line:
 #: beta = 1 - rho^2 -> 0; a small one is a few px), with sand on >= this share of the angles.
@@ -31,6 +32,8 @@ MAX_SCATTER = 0.35
 #: clamp): an offset of this much of the radius in the plate itself, taken as a systematic term
 #: of the centre's uncertainty (amplified as 1 / (1 - rho^2), like the fit's own offsets).
 PHYSICAL_OFFSET_OVER_A = 0.002
+#: With a camera: a circle is used when its own plane normal's jackknife spread is below this (deg).
+MAX_NORMAL_SD_DEG = 1.0
 
 
 @dataclass
@@ -121,22 +124,34 @@ class ConcentricFit:
 
 
 def _aligned_frame(rect, C_rim, line):
-    """rect's plate frame units from the rim's conic and a vanishing line, rotated to match the
-    old frame over the rim (least squares), or None."""
+    """rect's plate frame units from the rim's conic and a vanishing line (both in undistorted
+    px), rotated to match the old frame over the rim (least squares), or None."""
     Hc = rectify_from_line(C_rim, line)
     if Hc is None:
         return None
     R = float(rect.radius)
     t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
     c0 = np.asarray(rect.center_mm, float)
-    rim_px = rect.img_from_plate(R * np.c_[np.cos(t), np.sin(t)] + c0)
-    q_old = apply_h(rect.H_plate_from_img, rim_px) - c0
-    q_new = R * apply_h(Hc, rim_px)
+    rim_u = apply_h(np.linalg.inv(rect.H_plate_from_img), R * np.c_[np.cos(t), np.sin(t)] + c0)
+    q_old = R * np.c_[np.cos(t), np.sin(t)]
+    q_new = R * apply_h(Hc, rim_u)
     ang = math.atan2(float(np.sum(q_new[:, 0] * q_old[:, 1] - q_new[:, 1] * q_old[:, 0])),
                      float(np.sum(q_new[:, 0] * q_old[:, 0] + q_new[:, 1] * q_old[:, 1])))
     ca, sa = math.cos(ang), math.sin(ang)
     H = np.array([[R * ca, -R * sa, c0[0]], [R * sa, R * ca, c0[1]], [0, 0, 1.0]]) @ Hc
     return H / H[2, 2]
+
+
+def _rim_conic_u(rect) -> np.ndarray:
+    """The rim's conic in undistorted px, exactly as the rectification has it (its circle of
+    radius R about the centre, mapped by H): the distorted photo's ellipse is not a conic of the
+    undistorted frame."""
+    R = float(rect.radius)
+    cx, cy = map(float, rect.center_mm)
+    Cp = np.array([[1.0, 0, -cx], [0, 1.0, -cy], [-cx, -cy, cx * cx + cy * cy - R * R]])
+    H = rect.H_plate_from_img
+    C = H.T @ Cp @ H
+    return C / np.linalg.norm(C)
 
 
 def _other_pose_centre(rect, C_rim, image_size):
@@ -170,10 +185,11 @@ def _centre_mm(H, C_rim, line):
 
 def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
                        image_size=None) -> ConcentricFit:
-    """Re-rectify a rim-only view without a camera file from the rim's conic and the nodal
-    circles concentric with it (points in photo px, :func:`nodal_circle_points`).
+    """Re-rectify a rim-only view from the rim's conic and the nodal circles concentric with it
+    (points in photo px, :func:`nodal_circle_points`). With a camera file: each circle's own
+    pose (:func:`_concentric_with_camera`). Without one, as follows.
 
-    Used when: the rectification is a rim one without a camera, >= 1 circle is seen on >=
+    Used when: the rectification is a rim one, >= 1 circle is seen on >=
     MIN_COVERAGE of its angles with a ridge scatter <= MAX_SCATTER, the vanishing line misses
     the rim, and the circles' centre is within 2 sigma of the rim's own (their uncertainties in
     quadrature) or, failing that, of the rim conic's other pose solution under the rim path's
@@ -189,14 +205,16 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
     PHYSICAL_OFFSET_OVER_A / (1 - rho^2) (real nodal circles are not exactly concentric).
     """
     d: dict = {}
-    if not rect or rect.method != "rim" or rect.camera is not None or rect.rim_ellipse_px is None:
-        return ConcentricFit(None, "not a rim-only rectification without a camera", d)
+    if not rect or rect.method != "rim" or rect.rim_ellipse_px is None:
+        return ConcentricFit(None, "not a rim-only rectification", d)
     use = [c for c in circles if c.coverage >= MIN_COVERAGE and len(c.points_px) >= 12
            and c.scatter_over_band <= MAX_SCATTER]
     d["circles_seen"] = len(circles)
     d["circles_used"] = len(use)
     if not use:
         return ConcentricFit(None, f"no clean nodal circle in {RHO_RANGE} a seen on >= {MIN_COVERAGE:.0%} of it", d)
+    if rect.camera is not None:
+        return _concentric_with_camera(rect, use, d)
     C_rim = conic_from_ellipse(rect.rim_ellipse_px)
     fit = vanishing_line_from_concentric(C_rim, [c.points_px for c in use])
     if fit is None:
@@ -272,10 +290,123 @@ def rectify_concentric(rect: Rectification, circles: list[CirclePoints], *,
         rim_c = alt
         d.update(rim_pose="the other solution", alt_shift=round(alt_shift, 4))
     # Two estimates of the centre: the rim's pose with its focal length (old_unc covers the
-    # focal range) and the circles'. Inverse-variance mean, in the photo; the centre fixes the
-    # rectification (its polar is the vanishing line).
+    # focal range) and the circles'.
+    return _combined(rect, C_rim, c_px, rim_c, unc, old_unc, d)
+
+
+def _pose_centre(pts_u, K, normal):
+    """The image (undistorted px) of the centre of the circle through pts_u for the camera K,
+    the conic's pose solution nearest ``normal``: (centre, frontal centre, tilt_deg, b_px,
+    residual_px) or None. The frontal centre (the ellipse's own centre, the pole of the image's
+    line at infinity) is where a frontal view would put it: the pose moves the centre from there
+    in proportion to its tilt, which a small circle's shape resolves poorly."""
+    C = fit_conic(pts_u)
+    e = None if C is None else ellipse_from_conic(C)
+    poses = [] if e is None else circle_poses(C, K)
+    if not poses:
+        return None
+    p = max(poses, key=lambda o: float(o["normal"] @ normal))
+    c = apply_h(np.linalg.inv(p["H_circle_from_img"]), [[0.0, 0.0]])[0]
+    resid = float(np.sqrt(np.mean(ellipse_distance(e, pts_u) ** 2)))
+    return c, np.array(e[:2]), float(p["tilt_deg"]), float(e[3]), resid, p["normal"]
+
+
+def _tilt_noise_term(r, n_pts):
+    """How far (undistorted px) the noise of the circle's tilt moves its centre: the whole
+    shift from the frontal centre scaled by tilt noise / tilt, as the rim path reckons it
+    (0.2 px systematic edge error + residual / sqrt(points) in the ellipse's shape)."""
+    c, c_front, tilt_deg, b_px, resid, _ = r
+    sig = 0.2 + resid / math.sqrt(max(n_pts, 1))
+    th = math.radians(tilt_deg)
+    dth = min(math.sqrt(2 * sig / max(b_px, 1.0)), sig / max(b_px * math.sin(th), 1e-9))
+    return float(np.hypot(*(c - c_front))) * min(1.0, dth / max(th, 1e-9))
+
+
+def _concentric_with_camera(rect, use, d) -> ConcentricFit:
+    """A rim-only view WITH a camera file: each nodal circle's own pose (its conic and the
+    camera's K, the solution nearest the rim's normal) puts the plate centre's image where that
+    circle's centre is, wherever the rim's edge was pulled (sand heaped on a clamped rim, a
+    shadow): the rim enters only through the pose choice. Per circle, a delete-a-sector
+    jackknife (8 sectors) gives its error; the circles' inverse-variance mean (its spread
+    scaled up when the circles disagree beyond their errors), a 0.3 px systematic ridge bias
+    and PHYSICAL_OFFSET_OVER_A of the radius give the circles' uncertainty. Combined with the
+    rim's centre as without a camera (inverse variance when within 2 sigma of it)."""
+    cam = rect.camera
+    K = np.asarray(cam.K, float)
+    R = float(rect.radius)
+    C_rim = _rim_conic_u(rect)
+    H_old = rect.H_plate_from_img
+    c0 = np.asarray(rect.center_mm, float)
+    rim_c = apply_h(np.linalg.inv(H_old), [c0])[0]
+    rim_poses = circle_poses(C_rim, K)
+    if not rim_poses:
+        return ConcentricFit(None, "the rim's conic gives no pose", d)
+    # The rim's pose as the rectification has it: the solution whose centre is its centre.
+    n_rim = min(rim_poses, key=lambda o: float(np.hypot(*(apply_h(np.linalg.inv(o["H_circle_from_img"]),
+                                                                  [[0.0, 0.0]])[0] - rim_c))))["normal"]
+    if rect.details.get("frontal"):
+        n_rim = np.array([0.0, 0.0, 1.0])
+    cs, vs, angs = [], [], []
+    for c in use:
+        q = undistort_px(c.points_px, cam)
+        r0 = _pose_centre(q, K, n_rim)
+        if r0 is None:
+            continue
+        sect = np.floor(_angles(c) / (np.pi / 4)) % 8
+        reps = [r for k in range(8) if np.sum(sect != k) >= 12
+                for r in [_pose_centre(q[sect != k], K, n_rim)] if r is not None]
+        if len(reps) < 6:
+            continue
+        # A circle whose own plane is poorly fixed by its ridge (ragged ridges in noise read
+        # 5-25 deg off the rim's on near-frontal bench photos) would carry that tilt into its
+        # centre: the normal's jackknife spread must be small.
+        nr = np.asarray([r[5] for r in reps])
+        n_sd = math.degrees(math.sqrt((len(nr) - 1) / len(nr) * float(np.sum((nr - nr.mean(axis=0)) ** 2))))
+        angs.append(round(n_sd, 2))
+        if n_sd > MAX_NORMAL_SD_DEG:
+            continue
+        reps_mm = apply_h(H_old, [r[0] for r in reps])
+        var = (len(reps_mm) - 1) / len(reps_mm) * float(np.sum((reps_mm - reps_mm.mean(axis=0)) ** 2))
+        # Near frontal a circle's own tilt is noise: its share of the centre's error (mm).
+        tilt_mm = _tilt_noise_term(r0, len(q)) * R / float(rect.plate_radius_px)
+        cs.append(apply_h(H_old, [r0[0]])[0])
+        vs.append(max(var + tilt_mm ** 2, 1e-12))
+    d["normal_sd_deg"] = angs
+    if not cs:
+        return ConcentricFit(None, f"no circle's own plane fixed within {MAX_NORMAL_SD_DEG} deg", d)
+    cs, w = np.asarray(cs), 1.0 / np.asarray(vs)
+    c_mm = (w[:, None] * cs).sum(axis=0) / w.sum()
+    line_var = 1.0 / w.sum()
+    if len(cs) > 1:
+        # Circles that disagree beyond their own errors (mode splitting, a bad ridge): the
+        # spread counts.
+        chi2 = float(np.sum(w * np.sum((cs - c_mm) ** 2, axis=1))) / (2 * (len(cs) - 1))
+        line_var *= max(1.0, chi2)
+    per_px = R / float(rect.plate_radius_px)
+    sys_term = 0.3 * per_px
+    phys_term = PHYSICAL_OFFSET_OVER_A * R
+    unc = math.sqrt(line_var + sys_term ** 2 + phys_term ** 2)
+    old_unc = float(rect.details.get("centre_uncertainty_mm") or 0.0)
+    shift = float(np.hypot(*(c_mm - c0)))
+    c_px = apply_h(np.linalg.inv(H_old), [c_mm])[0]
+    d.update(method="circle poses (camera)", shift=round(shift, 4), centre_uncertainty=round(unc, 4),
+             centre_uncertainty_parts={"circles": round(math.sqrt(line_var), 4), "ridge": round(sys_term, 4),
+                                       "physical": round(phys_term, 4)},
+             rim_centre_uncertainty=round(old_unc, 4),
+             centre_px=[round(float(v), 2) for v in distort_px([c_px], cam)[0]],
+             rim_centre_px=[round(float(v), 2) for v in rect.plate_center_px],
+             radii_over_a=[round(c.radius_over_a, 4) for c in use])
+    if shift > 2.0 * math.hypot(unc, old_unc):
+        return ConcentricFit(None, f"the circles' centre is {shift:.3g} from the rim's "
+                                   f"(> 2 x {math.hypot(unc, old_unc):.3g})", d)
+    return _combined(rect, C_rim, c_px, rim_c, unc, old_unc, d)
+
+
+def _combined(rect, C_rim, c_px, rim_c, unc, old_unc, d) -> ConcentricFit:
+    """Inverse-variance mean of the circles' centre and the rim's (undistorted px); the centre
+    fixes the rectification (its polar is the vanishing line)."""
     w_new = 1.0 if not old_unc > 0 else old_unc ** 2 / (old_unc ** 2 + unc ** 2)
-    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * rim_c
+    c_f = w_new * np.asarray(c_px) + (1.0 - w_new) * np.asarray(rim_c)
     H = _aligned_frame(rect, C_rim, C_rim @ np.array([c_f[0], c_f[1], 1.0]))
     if H is None:
         return ConcentricFit(None, "the combined centre gives no rectification", d)
