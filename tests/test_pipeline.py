@@ -105,15 +105,16 @@ def test_mode_geometry_and_label(model, m, n, opts):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open: the rim is found and the mode is right, but the plate centre is 7.7 px "
-                          "(2.3 mm) off with 65 % of the rim traced (the clamped rim's own sand band); "
-                          "remove when it is within 4 px", strict=True)
 def test_rim_only_no_markers():
+    """The clamped rim's own sand band pulls its traced edge (65 % of the rim traced): the rim
+    alone put the centre 7.7 px (2.3 mm) off. The nodal circle, concentric with the rim and
+    clear of that band, puts it back (0.97 px); 3 px is 0.9 mm here, inside issue 3's 1 mm."""
     rend = _render("clamped-plate", 2, 2, tilt=15.0, markers=False)
     res = analyse(_decode(rend), rig=rend.rig, camera=rend.camera)
     assert res.status == "ok", res.error
     assert res.rectification["method"] == "rim"
-    _check_geometry(res, rend.truth, rend, centre_tol_px=4.0, absolute_angles=False)
+    assert res.details["concentric"]["used"], res.details["concentric"]
+    _check_geometry(res, rend.truth, rend, centre_tol_px=3.0, absolute_angles=False)
     assert (res.m, res.n, res.model) == (2, 2, "clamped-plate")
 
 
