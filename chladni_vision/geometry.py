@@ -425,7 +425,7 @@ def streak_along(diameter, streaks, width_over_a: float):
 
 
 def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), streak=None,
-                        width_over_a: float = 0.04, powder: bool = False) -> dict:
+                        width_over_a: float = 0.04) -> dict:
     """Doubt in [0, 1] that a single traced diameter really means m = 1.
 
     Physics: a mode with m >= 1 has m diameters of similar strength, 180/m apart. One line pair
@@ -442,10 +442,6 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
     no circle backs the sand up: on brushed metal with faint sand the streak is then all that
     is seen (grid0034, bolted0015: read as m = 1). The rival is the best comb of >= 2 lines
     (what is left without that line), else m = 0.
-
-    ``powder``: the line is a bare band between powder mounds. A mound-free band runs the whole
-    diameter (powder cannot be sparse along it the way grains can), so a partial one is in doubt
-    whatever its strength: a bare patch left by glare or missing powder, not a nodal line.
     """
     s1 = float(m_scores.get(1, 0.0))
     out = dict(doubt=0.0, rival_m=None, comb_ratio=None, coverage=None, strength_over_circles=None,
@@ -467,12 +463,12 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
     if diameter is not None:
         out["coverage"] = float(diameter.coverage)
         cs = [c for c in circle_strengths if c > 0]
-        rel = float(diameter.strength) / float(np.median(cs)) if cs else None
-        out["strength_over_circles"] = rel
-        # a partial line weaker than the rings (a streak or ragged band), or any partial bare
-        # band in powder: not a diameter
-        if powder or (rel is not None and rel < 1.0):
-            d_weak = float(np.clip((0.75 - diameter.coverage) / 0.15, 0.0, 1.0))
+        if cs:
+            rel = float(diameter.strength) / float(np.median(cs))
+            out["strength_over_circles"] = rel
+            # a partial line weaker than the rings: a streak or ragged band, not a diameter
+            if rel < 1.0:
+                d_weak = float(np.clip((0.75 - diameter.coverage) / 0.15, 0.0, 1.0))
     if streak is not None:
         wide = streak.get("width_over_a", 0.0) > STREAK_WIDE_LINES * width_over_a
         unchecked = not streak.get("reference_ratio", 0.0) > 0
@@ -1244,8 +1240,7 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     if m == 1:
         d0 = diameters[0] if diameters else None
         lone = lone_diameter_doubt(m_scores, d0, [c.strength for c in circles],
-                                   streak_along(d0, sand.details.get("streaks"), width), width,
-                                   powder=sand.particles == "antinodes")
+                                   streak_along(d0, sand.details.get("streaks"), width), width)
         if lone["doubt"] > 0 and lone["rival_m"] is not None:
             s1, alt = m_scores[1], m_scores.get(lone["rival_m"], 0.0)
             if alt < s1:

@@ -154,22 +154,6 @@ def test_a_lone_diameter_along_a_removed_streak_is_its_residue():
     assert lone_diameter_doubt(scores, d, [0.3], None, 0.08)["doubt"] == 0.0
 
 
-def test_a_partial_bare_band_in_powder_is_in_doubt():
-    """quick bolted0002: glare hides one mound ring's arc of a (0,4) powder pattern; the bare
-    patch reads as a diameter over 63 % of its length, as strong as the circles. Heavy grains
-    can be sparse along a line, a powder-free band cannot: partial means no diameter."""
-    scores = {0: 0.3, 1: 0.58, 2: 0.2, 3: 0.18}
-    partial = NodalDiameter(angle_deg=142.0, strength=0.45, coverage=0.63)
-    sand = lone_diameter_doubt(scores, partial, [0.43, 0.42], None, 0.068)
-    powder = lone_diameter_doubt(scores, partial, [0.43, 0.42], None, 0.068, powder=True)
-    assert sand["doubt"] == 0.0
-    assert powder["doubt"] == pytest.approx((0.75 - 0.63) / 0.15) and powder["rival_m"] == 0
-    whole = NodalDiameter(angle_deg=142.0, strength=0.45, coverage=0.95)
-    assert lone_diameter_doubt(scores, whole, [0.43, 0.42], None, 0.068, powder=True)["doubt"] == 0.0
-    # no circle to compare with: still in doubt in powder
-    assert lone_diameter_doubt(scores, partial, [], None, 0.068, powder=True)["doubt"] > 0.7
-
-
 def test_a_lone_diameter_along_an_unchecked_streak_is_in_doubt():
     scores = {0: 0.1, 1: 0.85, 2: 0.55, 3: 0.4}
     line = NodalDiameter(angle_deg=36.0, strength=0.5, coverage=1.0)
