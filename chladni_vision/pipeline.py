@@ -284,7 +284,12 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
             colour = colour_photo()
             top_c = top_view(colour.image, rect, radius_px=top_radius_px).image
             sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
-            if sand_c or not st.sand:
+            # Keep what sets the sand off better: segment's own contrast (sand side over its
+            # mirror side), whatever the colours are called.
+            c_grey = st.sand.details.get("contrast", 0.0) if st.sand else 0.0
+            c_col = sand_c.details.get("contrast", 0.0)
+            tm["colour_contrast"] = round(float(c_col), 3)
+            if (sand_c and c_col > c_grey) or not st.sand:
                 st.sand, seg_image = sand_c, top_c
                 tm["colour"] = True
     lap("segment", t0)

@@ -96,68 +96,154 @@ def _check_inputs(top_image, center_px, radius_px):
     return img, (cx, cy), R
 
 
+def _sphere_directions(n: int = 200) -> np.ndarray:
+    """``n`` unit vectors spread evenly over the sphere (a Fibonacci lattice), (n, 3)."""
+    i = np.arange(n) + 0.5
+    polar, azim = np.arccos(1.0 - 2.0 * i / n), np.pi * (1.0 + np.sqrt(5.0)) * i
+    return np.c_[np.cos(azim) * np.sin(polar), np.sin(azim) * np.sin(polar), np.cos(polar)]
+
+
+_SPHERE = _sphere_directions(64)     # ~25 deg apart: a start for the fixed-point iteration
+_GREY_AXIS = np.full(3, 1.0 / np.sqrt(3.0))
+
+
+def _sand_colour_axis(d: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The colour axis on which fine-scale deviations ``d`` (N, 3) are most one-sided.
+
+    Sand is a sparse minority on one side of the plate's colour; the plate's texture (brushed
+    metal, wood grain, film) is dense and about symmetric, and often holds most of the
+    variance, along grey or the plate's own hue. So: whiten by the deviations' covariance
+    (the texture's, mostly), take the direction of largest third moment there (a coarse
+    sphere, then the fixed-point iteration w <- E[z (w.z)^2] for that moment, as in ICA) and
+    map it back: the axis is then about C^-1 (sand - plate), the Fisher direction that sets
+    the sand against the texture. Returns (unit axis in channel space, oriented so that sand
+    is positive; the skew along it; the skew along grey), skews as m3 / m2^1.5.
+    """
+    d = d - d.sum(axis=0) / len(d)
+    C = d.T @ d / len(d)
+    # A variance floor (COLOUR_WHITEN_FLOOR of the mean channel variance): whitening must not
+    # blow up the chroma of a grey scene (JPEG chroma blocks, colour fringes round dark
+    # grains) to unit variance, where its heavy tails would beat grey sand's.
+    ev, V = np.linalg.eigh(C + COLOUR_WHITEN_FLOOR * np.trace(C) / 3.0 * np.eye(3))
+    keep = ev > 1e-6 * max(float(ev[-1]), 1e-12)    # channels that are copies add nothing
+    W = np.where(keep, V / np.sqrt(np.where(keep, ev, 1.0)), 0.0)
+    z = d @ W
+    n = float(len(z))
+    # (no clipping of the tails: strong sparse sand is itself the far tail)
+    P = z @ _SPHERE.T
+    m2 = np.einsum("ij,ij->j", P, P) / n
+    m3 = np.einsum("ij,ij,ij->j", P, P, P) / n
+    w = _SPHERE[int(np.argmax(m3 / np.maximum(m2, 1e-12) ** 1.5))]
+    for _ in range(8):
+        u = np.square(z @ w) @ z / n
+        nu = float(np.linalg.norm(u))
+        if nu < 1e-12:
+            break
+        w = u / nu
+    a = W @ w
+
+    def skew(p):
+        s2 = float(p @ p) / n
+        return float((p * p) @ p) / n / s2 ** 1.5 if s2 > 0 else 0.0
+
+    na = float(np.linalg.norm(a))
+    a = a / na if na > 0 else _GREY_AXIS.copy()
+    s_axis = skew(d @ a)
+    if s_axis < 0:
+        a, s_axis = -a, -s_axis
+    return a, s_axis, skew(d @ _GREY_AXIS)
+
+
+def _colour_deviations(img: np.ndarray, mask, sigma_px: float, max_n: int = 6000):
+    """Fine-scale deviations (image minus its Gaussian blur) of a colour image as (N, 3)
+    float64 samples over ``mask`` (None: everywhere), strided down to <= ``max_n``. The middle
+    of the mask (within COLOUR_HUB_OVER_R of its equivalent radius from its centroid) is left
+    out: a centre bolt, hub or clamp has a colour of its own, and it is not sand."""
+    import cv2
+
+    hp = img - cv2.GaussianBlur(img, (0, 0), float(sigma_px))
+    if mask is None:
+        mask = np.ones(img.shape[:2], bool)
+    mask = np.asarray(mask, bool)
+    ys, xs = np.nonzero(mask)
+    if len(xs):
+        r2 = (xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2
+        keep = r2 >= COLOUR_HUB_OVER_R ** 2 * len(xs) / np.pi
+        ys, xs = ys[keep], xs[keep]
+    d = hp[ys, xs]
+    step = max(1, len(d) // max_n)
+    return d[::step].astype(np.float64)
+
+
 def to_grey(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """One float32 channel in which sand contrasts with the plate.
 
-    Grey input is returned as float32. For colour, the channels are projected on the principal
-    axis of their fine-scale deviations (difference from a blurred copy), measured on a
-    subsample: that axis is the sand-vs-plate colour difference whatever its hue, while smooth
-    light changes (which act on all channels alike) do not steer it. ``mask`` (bool, the
-    image's shape): measure the axis there only (the plate: the table, the rim's edge and the
-    markers around it have colours of their own).
+    Grey input is returned as float32. For colour, the channels are projected on the axis on
+    which their fine-scale deviations (difference from a blurred copy, on a subsample) are
+    most one-sided (:func:`_sand_colour_axis`): sparse sand lies on one side of the plate's
+    colour whatever its hue, while the plate's own texture is about symmetric and smooth light
+    changes act on all channels alike (grey sand gives about the grey axis). ``mask``
+    (bool, the image's shape): measure the axis there only (the plate: the table, the rim's
+    edge and the markers around it have colours of their own). The projection is offset to
+    the plate's median grey level, so the relative residuals segment takes stay finite.
     """
-    import cv2
-
     img = np.asarray(image)
     if img.ndim == 3 and img.shape[2] == 1:
         img = img[..., 0]
     if img.ndim == 2:
         return img.astype(np.float32, copy=False)
-    img = img[..., :3].astype(np.float32)
+    img = np.ascontiguousarray(img[..., :3], dtype=np.float32)
     step = max(1, int(round(max(img.shape[:2]) / 400)))
     sub = img[::step, ::step]
-    hp = sub - cv2.GaussianBlur(sub, (0, 0), 4.0)
-    d = hp.reshape(-1, 3)
+    sel = None
     if mask is not None:
-        sel = np.asarray(mask, bool)[::step, ::step].reshape(-1)
-        if sel.sum() >= 100:
-            d = d[sel]
-    cov = d.T @ d / max(len(d), 1)
-    w, v = np.linalg.eigh(cov)
-    axis = v[:, -1]
-    if axis.sum() < 0:        # keep "brighter" meaning brighter when the axis is near grey
-        axis = -axis
-    # Never lose plain luminance contrast: blend in a little grey.
-    axis = axis / np.linalg.norm(axis) + 0.05 * np.ones(3) / np.sqrt(3)
-    return (img @ axis.astype(np.float32)).astype(np.float32)
+        sel = np.asarray(mask, bool)[::step, ::step]
+        if np.count_nonzero(sel) < 100:
+            sel = None
+    d = _colour_deviations(sub, sel, 4.0)
+    axis = _sand_colour_axis(d)[0].astype(np.float32)
+    grey_axis = _GREY_AXIS.astype(np.float32)
+    out = img @ axis
+    ref = sub.reshape(-1, 3) if sel is None else sub[sel]
+    out += float(np.median(ref @ grey_axis) - np.median(ref @ axis))
+    return out
 
 
-#: Colour is worth a decode when the fine-scale colour deviations on the plate have this much
-#: more variance along their principal axis than along the grey axis (1.0 for grey sand on a
-#: grey plate; measured on reduced decodes of renders whose grey contrast is weak: red, blue
-#: or green sand on grey steel, brass or clear film 1.9-4.1, where colour then gave the right
-#: mode in 5 of 9; every other pair 1.0-1.5).
-COLOUR_GAIN_MIN = 1.6
+#: Variance floor of the colour whitening, over the mean channel variance (on the quick set's
+#: truth top views the axis keeps >= 0.7 of the best linear d' on 45 of the 61 hard photos
+#: at 0.02, 26 without a floor (grey sand lost to chroma noise), 41 at 0.05 (coloured sand
+#: losing to the plate texture)).
+COLOUR_WHITEN_FLOOR = 0.02
+
+#: Centre of the plate (over its radius) left out of the colour statistics: bolt, hub, clamp.
+COLOUR_HUB_OVER_R = 0.12
+
+#: Colour is worth a decode when the fine-scale deviations on the plate are this many times
+#: more one-sided (skew) along their best colour axis than along grey (1.0 for grey sand on a
+#: grey plate).
+COLOUR_GAIN_MIN = 1.3
+
+#: Skew floor of colour_gain's ratio: a grey skew near zero (no sand seen in grey at all)
+#: must not make chroma noise look like a large gain.
+COLOUR_SKEW_FLOOR = 0.2
 
 
 def colour_gain(image: np.ndarray, mask: np.ndarray, sigma_px: float) -> float:
-    """How much more sand-vs-plate contrast colour holds than grey: the variance of the
-    fine-scale deviations (image minus its Gaussian blur of ``sigma_px``) over ``mask`` along
-    their principal colour axis, over their variance along the grey axis (1, 1, 1). Meant for a
-    small reduced colour decode (sand lines a few px wide); 1.0 for a grey image, NaN for too
-    few pixels."""
-    import cv2
-
+    """How much more one-sided (sand-like) the fine-scale deviations (image minus its Gaussian
+    blur of ``sigma_px``) over ``mask`` are along their best colour axis
+    (:func:`_sand_colour_axis`) than along grey: (s_axis + f) / (|s_grey| + f), f =
+    COLOUR_SKEW_FLOOR. Meant for a small reduced colour decode (sand lines a few px wide); 1.0
+    for a grey image, NaN for too few pixels."""
     img = np.asarray(image, np.float32)
     if img.ndim != 3 or img.shape[2] < 3:
         return 1.0
-    hp = img[..., :3] - cv2.GaussianBlur(img[..., :3], (0, 0), float(sigma_px))
-    d = hp[np.asarray(mask, bool)].astype(np.float64)
-    if len(d) < 100:
+    m = np.asarray(mask, bool)
+    if np.count_nonzero(m) < 100:
         return float("nan")
-    cov = d.T @ d / len(d)
-    g = np.full(3, 1.0 / np.sqrt(3.0))
-    return float(np.linalg.eigvalsh(cov)[-1] / max(g @ cov @ g, 1e-12))
+    d = _colour_deviations(np.ascontiguousarray(img[..., :3]), m, sigma_px)
+    _, s_axis, s_grey = _sand_colour_axis(d)
+    f = COLOUR_SKEW_FLOOR
+    return float(max(s_axis + f, abs(s_grey) + f) / (abs(s_grey) + f))
 
 
 def _block_percentiles(img: np.ndarray, valid: np.ndarray, b: int, qs):
