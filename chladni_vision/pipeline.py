@@ -152,6 +152,11 @@ def _mapping_details(rect) -> dict:
 #: photo's colour is looked at: iso-luminant coloured sand measures 1.3-3 in grey.
 COLOUR_CHECK_CONTRAST = 3.0
 
+#: A colour segmentation replaces the grey one when its contrast is this many times grey's
+#: (quick set: colour wins that helped came at 2.2-13x, those that hurt at 1.09-1.15x, and
+#: two that hurt at 2-23x from JPEG chroma blocks that no ratio tells apart).
+COLOUR_WIN_RATIO = 1.25
+
 
 def _colour_gain(photo, top) -> float | None:
     """segment.colour_gain on a reduced colour copy of the photo (a path: a reduced decode; an
@@ -285,11 +290,13 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
             top_c = top_view(colour.image, rect, radius_px=top_radius_px).image
             sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
             # Keep what sets the sand off better: segment's own contrast (sand side over its
-            # mirror side), whatever the colours are called.
+            # mirror side), whatever the colours are called. Colour must win clearly: its
+            # axis was picked on this photo as the most one-sided of all, grey's was not.
             c_grey = st.sand.details.get("contrast", 0.0) if st.sand else 0.0
             c_col = sand_c.details.get("contrast", 0.0)
+            tm["grey_contrast"] = round(float(c_grey), 3)
             tm["colour_contrast"] = round(float(c_col), 3)
-            if (sand_c and c_col > c_grey) or not st.sand:
+            if (sand_c and c_col > COLOUR_WIN_RATIO * c_grey) or not st.sand:
                 st.sand, seg_image = sand_c, top_c
                 tm["colour"] = True
     lap("segment", t0)
