@@ -129,10 +129,13 @@ def _sand_colour_axis(d: np.ndarray) -> tuple[np.ndarray, float, float]:
     W = np.where(keep, V / np.sqrt(np.where(keep, ev, 1.0)), 0.0)
     z = d @ W
     n = float(len(z))
-    # (no clipping of the tails: strong sparse sand is itself the far tail)
-    P = z @ _SPHERE.T
-    m2 = np.einsum("ij,ij->j", P, P) / n
-    m3 = np.einsum("ij,ij,ij->j", P, P, P) / n
+    # The start: the best of the sphere's directions on every third sample (as products, not
+    # a BLAS call: threads cost more than this tiny product). No clipping of the tails:
+    # strong sparse sand is itself the far tail.
+    zs = z[::3]
+    P = zs[:, :1] * _SPHERE[:, 0] + zs[:, 1:2] * _SPHERE[:, 1] + zs[:, 2:3] * _SPHERE[:, 2]
+    P2 = P * P
+    m2, m3 = P2.sum(axis=0), (P2 * P).sum(axis=0)       # (sums: the same argmax)
     w = _SPHERE[int(np.argmax(m3 / np.maximum(m2, 1e-12) ** 1.5))]
     for _ in range(8):
         u = np.square(z @ w) @ z / n
@@ -155,24 +158,23 @@ def _sand_colour_axis(d: np.ndarray) -> tuple[np.ndarray, float, float]:
 
 
 def _colour_deviations(img: np.ndarray, mask, sigma_px: float, max_n: int = 6000):
-    """Fine-scale deviations (image minus its Gaussian blur) of a colour image as (N, 3)
-    float64 samples over ``mask`` (None: everywhere), strided down to <= ``max_n``. The middle
-    of the mask (within COLOUR_HUB_OVER_R of its equivalent radius from its centroid) is left
-    out: a centre bolt, hub or clamp has a colour of its own, and it is not sand."""
+    """Fine-scale deviations (image minus its Gaussian blur) of a float32 colour image at
+    <= ``max_n`` pixels spread over ``mask`` (None: everywhere): ((N, 3) float64 deviations,
+    (N, 3) the pixels themselves). The middle of the mask (within COLOUR_HUB_OVER_R of its
+    equivalent radius from its centroid) is left out: a centre bolt, hub or clamp has a colour
+    of its own, and it is not sand."""
     import cv2
 
-    hp = img - cv2.GaussianBlur(img, (0, 0), float(sigma_px))
-    if mask is None:
-        mask = np.ones(img.shape[:2], bool)
-    mask = np.asarray(mask, bool)
-    ys, xs = np.nonzero(mask)
-    if len(xs):
-        r2 = (xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2
-        keep = r2 >= COLOUR_HUB_OVER_R ** 2 * len(xs) / np.pi
-        ys, xs = ys[keep], xs[keep]
-    d = hp[ys, xs]
-    step = max(1, len(d) // max_n)
-    return d[::step].astype(np.float64)
+    H, W = img.shape[:2]
+    idx = np.flatnonzero(np.ones(H * W, bool) if mask is None else np.asarray(mask, bool))
+    n_all = len(idx)
+    idx = idx[::max(1, n_all // max_n)]
+    ys, xs = np.divmod(idx, W)
+    r2 = (xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2
+    idx = idx[r2 >= COLOUR_HUB_OVER_R ** 2 * n_all / np.pi]
+    px = img.reshape(-1, 3)[idx]
+    hp = px - cv2.GaussianBlur(img, (0, 0), float(sigma_px)).reshape(-1, 3)[idx]
+    return hp.astype(np.float64), px
 
 
 def to_grey(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -187,6 +189,8 @@ def to_grey(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     edge and the markers around it have colours of their own). The projection is offset to
     the plate's median grey level, so the relative residuals segment takes stay finite.
     """
+    import cv2
+
     img = np.asarray(image)
     if img.ndim == 3 and img.shape[2] == 1:
         img = img[..., 0]
@@ -194,18 +198,17 @@ def to_grey(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         return img.astype(np.float32, copy=False)
     img = np.ascontiguousarray(img[..., :3], dtype=np.float32)
     step = max(1, int(round(max(img.shape[:2]) / 400)))
-    sub = img[::step, ::step]
+    sub = np.ascontiguousarray(img[::step, ::step])
     sel = None
     if mask is not None:
         sel = np.asarray(mask, bool)[::step, ::step]
         if np.count_nonzero(sel) < 100:
             sel = None
-    d = _colour_deviations(sub, sel, 4.0)
+    d, px = _colour_deviations(sub, sel, 4.0)
     axis = _sand_colour_axis(d)[0].astype(np.float32)
     grey_axis = _GREY_AXIS.astype(np.float32)
-    out = img @ axis
-    ref = sub.reshape(-1, 3) if sel is None else sub[sel]
-    out += float(np.median(ref @ grey_axis) - np.median(ref @ axis))
+    out = cv2.transform(img, axis.reshape(1, 3))
+    out += float(np.median(px @ grey_axis) - np.median(px @ axis))
     return out
 
 
@@ -240,7 +243,7 @@ def colour_gain(image: np.ndarray, mask: np.ndarray, sigma_px: float) -> float:
     m = np.asarray(mask, bool)
     if np.count_nonzero(m) < 100:
         return float("nan")
-    d = _colour_deviations(np.ascontiguousarray(img[..., :3]), m, sigma_px)
+    d = _colour_deviations(np.ascontiguousarray(img[..., :3]), m, sigma_px)[0]
     _, s_axis, s_grey = _sand_colour_axis(d)
     f = COLOUR_SKEW_FLOOR
     return float(max(s_axis + f, abs(s_grey) + f) / (abs(s_grey) + f))
