@@ -8,8 +8,9 @@ analysed plate area, and the particle polarity ("nodes": heavy sand on the nodal
 
 How (docs/analysis.md, "Segmentation"):
 
-1. Colour -> one channel: the projection of the pixels' fine-scale colour deviations on their
-   principal axis, so coloured sand on a plate of the same brightness still stands out.
+1. Colour -> one channel: the projection on the colour axis along which the fine-scale colour
+   deviations are most one-sided after whitening (sparse sand, not the plate's texture), so
+   coloured sand on a textured plate of the same brightness still stands out.
 2. Work at ~``WORK_RADIUS_PX`` px per plate radius (INTER_AREA averages grains and JPEG noise).
 3. Which of brighter/darker is sand: the heavier tail of the fine-scale residual (sand is the
    structured minority; light is smooth). Specular streaks (long, straight, smooth bright
@@ -223,7 +224,8 @@ COLOUR_HUB_OVER_R = 0.12
 
 #: Colour is worth a decode when the fine-scale deviations on the plate are this many times
 #: more one-sided (skew) along their best colour axis than along grey (1.0 for grey sand on a
-#: grey plate).
+#: grey plate; red, blue or green sand on metal, brass or film photos of weak grey contrast
+#: 1.3-24 on the benchmark renders; the contrast test in pipeline.run_stages then decides).
 COLOUR_GAIN_MIN = 1.3
 
 #: Skew floor of colour_gain's ratio: a grey skew near zero (no sand seen in grey at all)
