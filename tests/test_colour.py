@@ -137,8 +137,8 @@ def test_to_grey_keeps_grey_for_grey_sand():
 
 
 @pytest.mark.slow
-def test_red_sand_on_brushed_steel_takes_the_colour_path(tmp_path):
-    # Sparse red sand on grey steel: grey contrast is weak and shows the wrong pattern, the
+def test_red_sand_on_grey_steel_takes_the_colour_path(tmp_path):
+    # Sparse red sand on grey steel (brushed texture): grey contrast is weak and shows the wrong pattern, the
     # reduced decode's gain sends the photo to colour, whose contrast wins and gives the mode.
     from chladni_vision.pipeline import run_stages
     from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
