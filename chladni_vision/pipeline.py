@@ -156,6 +156,10 @@ COLOUR_CHECK_CONTRAST = 3.0
 #: (quick set: colour wins that helped came at 2.2-13x, those that hurt at 1.09-1.15x, and
 #: two that hurt at 2-23x from JPEG chroma blocks that no ratio tells apart).
 COLOUR_WIN_RATIO = 1.25
+#: A grey reading with no clean mode or a confidence below this looks at colour afterwards
+#: (when it was not looked at already): grey contrast can be high for reasons other than sand
+#: (a specular streak, plate texture) while the coloured sand itself is faint in grey.
+COLOUR_RETRY_BELOW = 0.3
 
 
 def _colour_gain(photo, top) -> float | None:
@@ -306,21 +310,55 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         return finish(getattr(st.sand, "status", None) or R.STATUS_NO_PATTERN,
                       getattr(st.sand, "reason", None) or "no sand pattern was found on the plate")
 
-    t0 = time.perf_counter()
-    switched = False
-    reading = _read(st.sand, st.top, st.ring, models, identify_kw)
-    lap("geometry", t0)       # geometry + identify of the segmentation's own reading
-    tm["identify"] = reading.identify_ms
-    tm["geometry"] = round(tm["geometry"] - reading.identify_ms, 2)
-    if polarity_check == "always" or (polarity_check == "auto" and polarity_unsure(st.sand, reading)):
+    def read_both_ways(sand, image):
+        """The segmentation's reading, and the other polarity's when that is unsure: (kept
+        reading, whether the other won, details["polarity"] or None)."""
         t0 = time.perf_counter()
-        other = _read(_other_sand(st.sand, seg_image, st.top), st.top, st.ring, models, identify_kw)
+        first = _read(sand, st.top, st.ring, models, identify_kw)
+        lap("geometry", t0)       # geometry + identify of the segmentation's own reading
+        tm["identify"] = first.identify_ms
+        tm["geometry"] = round(tm["geometry"] - first.identify_ms, 2)
+        if not (polarity_check == "always" or (polarity_check == "auto" and polarity_unsure(sand, first))):
+            return first, False, None
+        t0 = time.perf_counter()
+        other = _read(_other_sand(sand, image, st.top), st.top, st.ring, models, identify_kw)
         lap("polarity_check", t0)
-        keep = better_reading(reading, other)
-        res.details["polarity"] = {"segment": st.sand.particles, "kept": keep.sand.particles,
-                                   "readings": [r.summary() for r in (reading, other)]}
-        switched = keep is other
-        reading = keep
+        keep = better_reading(first, other)
+        return keep, keep is other, {"segment": sand.particles, "kept": keep.sand.particles,
+                                     "readings": [r.summary() for r in (first, other)]}
+
+    reading, switched, pol = read_both_ways(st.sand, seg_image)
+    # Coloured sand that grey showed with good contrast (a highlight or texture, not the sand,
+    # made it) but whose reading gave no mode, or only a doubtful one: colour is looked at now,
+    # after the fact, so only photos that failed in grey pay for it.
+    if not tm.get("colour") and "colour_gain" not in tm and (has_path or st.photo.is_color) \
+            and (not _clean(reading) or reading.identification.confidence < COLOUR_RETRY_BELOW):
+        from .segment import COLOUR_GAIN_MIN
+
+        t0 = time.perf_counter()
+        gain = _colour_gain(photo if has_path else st.photo.image, st.top)
+        tm["colour_gain"] = None if gain is None else round(gain, 3)
+        sand_c = None
+        if gain is not None and gain >= COLOUR_GAIN_MIN:
+            top_c = top_view(colour_photo().image, rect, radius_px=top_radius_px).image
+            sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
+        lap("colour_retry", t0)
+        if sand_c:
+            t_keep = dict(tm)
+            r_c, sw_c, pol_c = read_both_ways(sand_c, top_c)
+            tm.update({k: v for k, v in t_keep.items() if k in ("geometry", "identify", "polarity_check")})
+            tm["colour_retry"] = round((time.perf_counter() - t0) * 1e3, 2)
+            c_grey = float(st.sand.details.get("contrast", 0.0))
+            c_col = float(sand_c.details.get("contrast", 0.0))
+            tm["grey_contrast"], tm["colour_contrast"] = round(c_grey, 3), round(c_col, 3)
+            # as above, colour must set the sand off clearly better than grey did, and then give
+            # a clean mode that explains its own evidence better than grey's reading did
+            if c_col > COLOUR_WIN_RATIO * c_grey and _clean(r_c) \
+                    and (not _clean(reading) or r_c.pattern_score > reading.pattern_score):
+                reading, switched, pol, seg_image = r_c, sw_c, pol_c, top_c
+                tm["colour"] = True     # (after the fact: "colour_retry" holds its cost)
+    if pol is not None:
+        res.details["polarity"] = pol
     st.sand, st.geometry, st.pattern = reading.sand, reading.geometry, reading.pattern
     st.measurement, st.identification = reading.measurement, reading.identification
     res.particles = st.sand.particles

@@ -156,3 +156,32 @@ def test_red_sand_on_grey_steel_takes_the_colour_path(tmp_path):
     tm = st.timings_ms
     assert tm.get("colour_gain", 0) > COLOUR_GAIN_MIN and tm.get("colour")
     assert st.result.status == "ok" and (st.result.m, st.result.n) == (3, 2)
+
+
+@pytest.mark.slow
+def test_coloured_sand_behind_a_streak_is_retried_in_colour(tmp_path, monkeypatch):
+    # Red sand on grey steel under a specular streak: the streak gives grey a good contrast
+    # (>= COLOUR_CHECK_CONTRAST, so colour is not looked at first) but grey reads the wrong mode
+    # at a low confidence; looking at colour after that failure finds the mode.
+    import chladni_vision.pipeline as P
+    from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
+        default_rig, render
+
+    sc = Scene(model="clamped-plate", m=2, n=1, phi_deg=20.0, rig=default_rig(150.0),
+               camera=default_camera((1200, 900), dist=(0.0, 0.0, 0.0, 0.0, 0.0)),
+               pose=Pose(tilt_deg=8.0, tilt_azimuth_deg=40.0, roll_deg=5.0),
+               sand=Sand(n_grains=15000, colour="red"), look=Look(plate="grey-steel"),
+               degrade=Degradations(noise=3.0, glare=0.6, streaks=1))
+    rend = render(sc, seed=1)
+    path = tmp_path / "red_behind_streak.jpg"
+    path.write_bytes(rend.jpeg)
+    st = P.run_stages(str(path), rig=rend.rig, camera=rend.camera)
+    tm = st.timings_ms
+    assert tm["grey_contrast"] >= P.COLOUR_CHECK_CONTRAST and tm.get("colour_retry", 0) > 0
+    assert tm["colour_contrast"] > P.COLOUR_WIN_RATIO * tm["grey_contrast"] and tm.get("colour")
+    assert st.result.status == "ok" and (st.result.m, st.result.n) == (2, 1)
+    assert st.result.confidence > 0.5
+    # without the retry, grey's wrong answer stands
+    monkeypatch.setattr(P, "COLOUR_RETRY_BELOW", -1.0)
+    grey = P.run_stages(str(path), rig=rend.rig, camera=rend.camera).result
+    assert (grey.m, grey.n) != (2, 1)
