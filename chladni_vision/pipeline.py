@@ -84,7 +84,10 @@ def _rect_status(rect, rig, grey=None) -> tuple:
             return R.STATUS_NOT_CIRCULAR, (f"not circular: the photo shows a straight-edged outline "
                                            f"({len(segs)} long straight edges) and no circular rim")
         why = reason.split(":", 1)[1].strip() if reason.lower().startswith("not circular:") else reason
-        return R.STATUS_NO_PLATE, f"no plate found: {why}; no straight-edged outline either"
+        # (the real square-plate photos: cropped to the plate, no edge is left to find)
+        return R.STATUS_NO_PLATE, (f"no plate found: {why}; no straight-edged outline either (a photo "
+                                   f"cropped to the plate shows no edge: leave a margin round the "
+                                   f"plate, or give a rig with markers)")
     return R.STATUS_NO_PLATE, reason
 
 

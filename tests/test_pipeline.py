@@ -224,6 +224,18 @@ def test_photo_without_a_plate_is_no_plate(kind):
     assert res.to_dict()["error"] == res.error
 
 
+@pytest.mark.real
+def test_photo_cropped_to_a_square_plate_says_what_to_do(real_dir):
+    """The real square-plate photos are cropped to the plate: no rim and no outline are left.
+    The status is honest (no circular plate found) and the error says how to take the photo."""
+    photo = real_dir / "square-plate-photos" / "data_1.jpg"
+    if not photo.exists():
+        pytest.skip("square-plate photos not available")
+    res = analyse(str(photo))
+    assert res.status in ("no_plate", "not_circular") and res.m is None and res.confidence == 0.0
+    assert "margin" in res.error and "markers" in res.error
+
+
 def test_square_outline_without_a_rig_is_not_circular():
     """No rig: a bright square plate on a dark table (tilted a little, with a nodal cross) has
     straight edges and no circular rim -> not_circular, not no_plate."""
