@@ -321,3 +321,22 @@ def test_focal_term_keeps_the_chosen_pose_near_frontal():
     assert d["centre_uncertainty_focal"] < 1.0                         # mm (7.55 before)
     c_err, _ = _errors(r, rect)
     assert c_err < 2.0 * d["centre_uncertainty_mm"] < 2.0
+
+
+def test_clamp_ring_inside_a_hard_lamps_shadow():
+    """A clamp ring on white paper under one low lamp: the outermost border is the ring and its
+    shadow together, soft on part of it. The sharp search inside it (out to 1.2x, where clutter
+    and the shadow's far side end lines first) fits the ring's outer edge on too few angles;
+    the ring's own region border, crisp all round, is taken instead, and the rim is the ring's
+    INNER edge (held rim0017's failure: 55 px and +15 % before)."""
+    cam = synthetic.default_camera((900, 1200))
+    sc = synthetic.Scene(model="clamped-membrane", m=1, n=3, camera=cam, rig=None,
+                         pose=synthetic.Pose(tilt_deg=10.0, tilt_azimuth_deg=160, roll_deg=7, fill=0.75),
+                         look=synthetic.Look(plate="drum-clear", table="white-paper", clutter=7),
+                         degrade=synthetic.Degradations(hard_light=0.85, light_angle_deg=300.0))
+    r = synthetic.render(sc, seed=1)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and rect.details["shadow"] == "soft border" and "ring_outer_px" in rect.details
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 3.0      # px (55 before)
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.02

@@ -428,6 +428,10 @@ def _soft_fraction(small, e, sx, n=90, crisp_points=False):
 _SHARP_STEP_RATIO = 1.8   # the same on the smoothed search image (rule "sharp" of _boundary)
 _MIN_SHARP_INLIERS = 0.4   # of the visible angles: the plate's edge may vanish in its shadow
 _MAX_SOFT = 0.35    # soft fraction of a border above which a shadow is looked for inside it
+#: Soft fraction of a plate's or clamp ring's own edge (crisp all round: the 68 rims found in
+#: both bench rim groups read 0-0.08, median 0); a border that runs along a shadow over part of
+#: its length reads that part.
+_MAX_SOFT_OWN_EDGE = 0.15
 
 
 def _sharp_steps(prof, step_px, half_px):
@@ -589,7 +593,7 @@ def _region_borders(starts, img, rng, max_expand=6):
 _MAX_RING_ROUGHNESS = 2.5   # band / outside texture ratio above which a "ring" is a band of sand
 
 
-def _inside_shadow(img, small, e, sx, seed):
+def _inside_shadow(img, small, e, sx, seed, borders=()):
     """(soft fraction of border e, the plate's border inside it or None).
 
     A border soft on > _MAX_SOFT of its angles is the penumbra of the plate's shadow (all round
@@ -597,16 +601,30 @@ def _inside_shadow(img, small, e, sx, seed):
     inside it (``_boundary`` rule "sharp", reach 0.2). Taken when smaller, itself crisp, on
     >= _MIN_SHARP_INLIERS of the angles (>= _MIN_BORDER_INLIERS without a crisp side) and running
     along e's crisp (lit) side, where e is the plate's edge or a clamp ring's outer edge round it.
+    When that sharp border fails, the largest credible region border (``borders``, the
+    outermost-peak rule) inside e that passes the same tests and is crisp all round
+    (_MAX_SOFT_OWN_EDGE) is taken: the sharp rule reads out to 1.2x e, where a hard shadow's
+    far side and clutter end some lines first (held rim0017: a clamp ring's outer edge, a 0.71
+    border, read 0.34 by it; quick grid0043: the plate, 0.83, read 0.27). Crisp all round, as
+    a plate's or ring's own edge is: a border that follows the shadow over an arc is soft on
+    that arc's share (held rim0012: 0.33).
     """
     soft, crisp = _soft_fraction(small, e, sx, crisp_points=True)
     if soft <= _MAX_SOFT:
         return soft, None
-    nb = _boundary(img, e, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
     lit = len(crisp) >= 9
-    if (nb is None or nb[1] < (_MIN_SHARP_INLIERS if lit else _MIN_BORDER_INLIERS) or nb[0][3] >= e[3]
-            or (lit and not _runs_along(nb[0], crisp)) or _soft_fraction(small, nb[0], sx) >= min(_MAX_SOFT, soft)):
-        return soft, None
-    return soft, nb
+
+    def plate_edge(b, min_fit, max_soft=_MAX_SOFT):
+        return (b is not None and b[1] >= min_fit and b[0][3] < e[3] and (not lit or _runs_along(b[0], crisp))
+                and _soft_fraction(small, b[0], sx) < min(max_soft, soft))
+
+    nb = _boundary(img, e, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
+    if plate_edge(nb, _MIN_SHARP_INLIERS if lit else _MIN_BORDER_INLIERS):
+        return soft, nb
+    for b in sorted(borders, key=lambda b: -b[0][2] * b[0][3]):
+        if not _same(b[0], e) and plate_edge(b, _MIN_BORDER_INLIERS, _MAX_SOFT_OWN_EDGE):   # not e read again
+            return soft, b
+    return soft, None
 
 
 def _runs_along(e, pts) -> bool:
@@ -726,7 +744,7 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             for o in strong)]
         chosen = max(strong, key=lambda b: b[0][2] * b[0][3])
         best = chosen[0]
-        soft, nb = _inside_shadow(E.img, small, best, sx, seed)
+        soft, nb = _inside_shadow(E.img, small, best, sx, seed, credible)
         details["border_soft_fraction"] = soft
         if nb is not None:
             details["shadow_outer_px"] = _scale_ellipse(best, sx)
