@@ -544,6 +544,31 @@ def _border_stats(img, e, n=180):
 _MIN_BORDER_INLIERS = 0.5   # fraction of the visible angles on the fitted border (reduced image)
 _MIN_SUSTAINED = 0.6        # fraction of the angles where the inside differs from the outside
 _MIN_BIG_FIT = 0.6          # border fit of a border much larger than the best-fitting one to compete
+# ... or a border that parts two different regions nearly all round, with a fit that only
+# credibility asks: sand piled on a clamped plate's rim breaks its edge (fit 0.5) while inside
+# and outside differ everywhere (0.99); a lid beside it fits 1.0 with 1/11 of its area.
+_MIN_BIG_SUSTAINED = 0.9
+# A border broken over much of its length (sand heaped on a clamped plate's rim: fit 0.39-0.46
+# on renders whose ellipse is right to 1 px) is still credible when it parts two different
+# regions almost all round; a square plate's inscribed ellipse fits <= 0.32.
+_MIN_BROKEN_FIT, _MIN_BROKEN_SUSTAINED = 0.35, 0.95
+
+
+def _encloses_a_fair_border(b, borders) -> bool:
+    """Whether broken border ``b`` (fit below _MIN_BORDER_INLIERS) holds a border that fits
+    fairly, of at least a quarter of its area: then that one is the plate and ``b`` the outline
+    of the plate with its shadow or surroundings. A border that fits fairly itself: never."""
+    if b[1] >= _MIN_BORDER_INLIERS:
+        return False
+    (cx, cy, A, B, _), area = b[0], b[0][2] * b[0][3]
+    return any(o[1] >= _MIN_BORDER_INLIERS and o[0][2] * o[0][3] >= 0.25 * area
+               and math.hypot(o[0][0] - cx, o[0][1] - cy) < min(A, B) for o in borders if o is not b)
+
+
+def _credible_border(b) -> bool:
+    """A region border (ellipse, fit, sustained, ...) that may be the plate's rim."""
+    return (b[1] >= _MIN_BORDER_INLIERS and b[2] >= _MIN_SUSTAINED) or (
+        b[1] >= _MIN_BROKEN_FIT and b[2] >= _MIN_BROKEN_SUSTAINED)
 
 
 def _region_borders(starts, img, rng, max_expand=6):
@@ -713,7 +738,7 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         # border of a region: the ring, found by _ring_inner.
         # A ring inside the border of a larger region is sand on a plate (a nodal circle's line
         # looks like a band too): a clamp ring's outer edge is the outermost border.
-        regions = [b for b in bounds if b[1] >= _MIN_BORDER_INLIERS and b[2] >= _MIN_SUSTAINED]
+        regions = [b for b in bounds if _credible_border(b)]
         for i, b in enumerate(bounds):
             inside = any(o[0][3] > 1.05 * b[0][3] and math.hypot(o[0][0] - b[0][0], o[0][1] - b[0][1])
                          < 0.5 * o[0][3] for o in regions)
@@ -722,7 +747,7 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
                 if rg is not None and _band_roughness(g, _scale_ellipse(b[0], sx), _scale_ellipse(
                         rg[0], sx)) <= _MAX_RING_ROUGHNESS:
                     bounds[i] = (b[0], b[1], max(b[2], rg[2]["ring_sustained"]), b[3])
-        credible = [b for b in bounds if b[1] >= _MIN_BORDER_INLIERS and b[2] >= _MIN_SUSTAINED]
+        credible = [b for b in bounds if _credible_border(b)]
         if not credible:
             top = max(bounds, key=lambda b: b[1] * b[2], default=None)
             why = ("no elliptic edge was found" if top is None else
@@ -735,8 +760,9 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         # Small clutter (a lid, a tape roll) gives the cleanest circles in a photo; the plate, its
         # edge broken by sand, is the big one: a fair border of >= 4x the area joins.
         top_area = max(b[0][2] * b[0][3] for b in credible if b[1] == best_fit)
-        strong += [b for b in credible if b[1] < 0.75 * best_fit and b[1] >= _MIN_BIG_FIT
-                   and b[0][2] * b[0][3] >= 4.0 * top_area]
+        strong += [b for b in credible if b[1] < 0.75 * best_fit
+                   and (b[1] >= _MIN_BIG_FIT or b[2] >= _MIN_BIG_SUSTAINED)
+                   and b[0][2] * b[0][3] >= 4.0 * top_area and not _encloses_a_fair_border(b, credible)]
         # A weaker border concentric with a strong one and enclosing it is the plate around its
         # nodal circles (a rim broken by sand piled on it), not clutter.
         strong += [b for b in credible if b[1] < 0.75 * best_fit and any(

@@ -1,0 +1,34 @@
+"""A clamped plate's rim broken by the sand heaped on it, beside round clutter on the table."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chladni_vision.rectify import rectify
+from chladni_vision.synthetic import Degradations, Pose, Sand, Scene, default_camera, default_rig, render
+
+
+def _scene(tilt, seed):
+    sc = Scene(model="clamped-plate", m=2, n=2, phi_deg=17.0, rig=default_rig(150.0, n_tags=0),
+               camera=default_camera((1200, 900), dist=(-0.04, 0.0, 0.0, 0.0, 0.0)),
+               pose=Pose(tilt_deg=tilt, tilt_azimuth_deg=35.0, roll_deg=7.0),
+               sand=Sand(n_grains=40000, line_width_over_a=0.03), degrade=Degradations(noise=1.0))
+    return render(sc, seed=seed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tilt,seed", [(3, 100), (10, 101)])
+def test_plate_with_a_sand_broken_rim_beats_a_lid(tilt, seed):
+    """The sand on the clamped rim breaks its edge (the plate's border fits 0.4-0.5 of its
+    angles, yet parts plate from table on 98-99 % of them); a lid on the table fits 1.0 at
+    1/11 of the area. The lid was taken (200 mm off); the plate must be."""
+    import cv2
+
+    r = _scene(tilt, seed)
+    grey = cv2.imdecode(np.frombuffer(r.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    rect = rectify(grey, r.rig, r.camera)
+    assert rect and rect.method == "rim", rect.reason
+    mm_per_px = 150.0 / r.truth["plate"]["radius_px"]
+    err_mm = np.hypot(*np.subtract(rect.plate_center_px, r.truth["plate"]["center_px"])) * mm_per_px
+    assert err_mm < 4.0       # the rim alone (the pipeline's nodal circles refine it further)
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1.0) < 0.01
