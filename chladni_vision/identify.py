@@ -635,6 +635,28 @@ def _annulus_scores(details):
     return a if a.ndim == 2 and a.size and np.all(np.isfinite(a)) else None
 
 
+#: Segmentation contrast (segment's details["contrast"]: sand-side density over mirror-side
+#: density of the plate disc; below 1.3 segment finds no sand) below which the sand is barely
+#: told from the bare plate, so whatever mode was read from it is weak evidence: confidence x
+#: clip((contrast - CONTRAST_NO_SAND) / (CONTRAST_CLEAR - CONTRAST_NO_SAND), CONTRAST_FLOOR, 1).
+#: On both cached sets (370 renders) 4 of 289 right answers have contrast < 1.8 (two above the
+#: right answers' 5th-percentile confidence, and still above it after the factor), against 4 of
+#: 21 wrong ones, among them both held-out wrong answers that were at or above that percentile
+#: (hard0023: no visible sand, 1.58; bolted0028: diameter under a streak, 1.48).
+CONTRAST_NO_SAND, CONTRAST_CLEAR, CONTRAST_FLOOR = 1.3, 1.8, 0.5
+
+
+def contrast_factor(contrast) -> float:
+    """Confidence factor in [CONTRAST_FLOOR, 1] for a segmentation contrast (see above); 1 when
+    the contrast is unknown (None or not finite)."""
+    if contrast is None:
+        return 1.0
+    c = float(contrast)
+    if not math.isfinite(c):
+        return 1.0
+    return min(1.0, max(CONTRAST_FLOOR, (c - CONTRAST_NO_SAND) / (CONTRAST_CLEAR - CONTRAST_NO_SAND)))
+
+
 def other_order_lead(annulus_m_scores, m: int) -> float | None:
     """How much better than m another angular order fits the sand, in the second-best annulus.
 

@@ -374,8 +374,12 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     ident = st.identification
     res.details["identify"] = ident.details()
     res.m, res.n, res.model = ident.m, ident.n, ident.model
-    # A mode read after overruling segmentation's polarity is only as sure as that polarity.
-    res.confidence = round(float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0), 4)
+    # A mode read after overruling segmentation's polarity is only as sure as that polarity, and
+    # one read from sand barely denser than the bare plate only as sure as that sand.
+    from .identify import contrast_factor
+
+    res.confidence = round(float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0)
+                           * contrast_factor(st.sand.details.get("contrast")), 4)
     res.alternatives = ident.alternatives
     if ident.nodal_diameters is not None:
         res.nodal_diameters = ident.nodal_diameters

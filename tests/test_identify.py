@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import zlib
 
+import cv2
 import numpy as np
 import pytest
 
 from chladni_vision import physics
 from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
-                                     identify, other_order_lead)
+                                     contrast_factor, identify, other_order_lead)
 
 SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
 
@@ -576,3 +577,35 @@ def test_order_change_and_a_better_pair_together_are_not_a_single_mode():
     assert both.alternatives[0]["m"] == 4 and both.confidence <= 0.1
     weak = identify(meas, two_mode=two(0.4 * TWO_MODE_GAIN))
     assert weak and (weak.m, weak.n) == (4, 2)
+
+
+@pytest.mark.parametrize("contrast,factor", [(None, 1.0), (float("nan"), 1.0), (1.0, 0.5), (1.3, 0.5),
+                                             (1.5, 0.5), (1.65, 0.7), (1.8, 1.0), (12.0, 1.0)])
+def test_contrast_factor_follows_how_clearly_the_sand_stands_off_the_plate(contrast, factor):
+    assert contrast_factor(contrast) == pytest.approx(factor, abs=1e-9)
+
+
+def test_pipeline_confidence_carries_the_segmentation_contrast(monkeypatch):
+    """A mode read from sand barely told from the plate is only as sure as that sand: the
+    reported confidence is the identification's times contrast_factor of the kept reading."""
+    from chladni_vision import identify as idmod
+    from chladni_vision.pipeline import run_stages
+    from chladni_vision.synthetic import Degradations, Pose, Sand, Scene, default_camera, default_rig, render
+
+    size = (800, 600)
+    sc = Scene(model="clamped-membrane", m=2, n=2, phi_deg=17.0, rig=default_rig(150.0),
+               camera=default_camera(size, dist=(0.0, 0.0, 0.0, 0.0, 0.0)),
+               pose=Pose(tilt_deg=5.0, tilt_azimuth_deg=30.0, roll_deg=8.0),
+               sand=Sand(n_grains=20000, line_width_over_a=0.03), degrade=Degradations(noise=1.0))
+    photo = cv2.imdecode(np.frombuffer(render(sc, seed=0).jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    st = run_stages(photo, sc.rig)
+    c = float(st.sand.details["contrast"])
+    assert st.result.status == "ok" and c > idmod.CONTRAST_CLEAR
+    assert st.result.confidence == pytest.approx(st.identification.confidence, abs=1e-4)
+    # the same photo, judged as if its sand stood only just off the plate: half the confidence,
+    # the same answer
+    monkeypatch.setattr(idmod, "CONTRAST_NO_SAND", c - 0.01)
+    monkeypatch.setattr(idmod, "CONTRAST_CLEAR", c + 10.0)
+    weak = run_stages(photo, sc.rig).result
+    assert (weak.status, weak.m, weak.n) == ("ok", st.result.m, st.result.n)
+    assert weak.confidence == pytest.approx(0.5 * st.identification.confidence, abs=1e-4)
