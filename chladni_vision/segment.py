@@ -440,6 +440,15 @@ def _texture_excess(g, scale, plate, sigma_d, hp=None, e2=None):
     return np.sqrt(np.clip(tex * tex - t_plate * t_plate, 0, None))
 
 
+def _median5(a, b, c, d, e):
+    """Element-wise median of five arrays, exactly (it selects one of them), by min/max: the
+    smaller of two pairs' minima has three values above it and the larger of their maxima three
+    below, so neither is the median, which is then the median of the other two and ``e``."""
+    x = np.maximum(np.minimum(a, b), np.minimum(c, d))
+    y = np.minimum(np.maximum(a, b), np.maximum(c, d))
+    return np.maximum(np.minimum(x, y), np.minimum(np.maximum(x, y), e))
+
+
 def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray:
     """Running median of each row of S over ~``n_chunks * chunk`` columns, fast: medians of
     chunks, a running median of those, linear interpolation back to every column."""
@@ -457,7 +466,10 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
     if k % 2:       # odd window: the middle of each sorted window (= median_filter, "nearest")
         Mp = np.concatenate([np.repeat(M[:, :1], k // 2, 1), M, np.repeat(M[:, -1:], k // 2, 1)],
                             axis=1)
-        M = np.sort(np.lib.stride_tricks.sliding_window_view(Mp, k, axis=1), axis=2)[..., k // 2]
+        if k == 5:  # (the strips' window: a min/max network, ~4x faster than sorting windows)
+            M = _median5(*(Mp[:, i:i + nch] for i in range(5)))
+        else:
+            M = np.sort(np.lib.stride_tricks.sliding_window_view(Mp, k, axis=1), axis=2)[..., k // 2]
     else:
         M = ndimage.median_filter(M, size=(1, k), mode="nearest")
     pos = np.clip((np.arange(nt) - 0.5 * (chunk - 1)) / chunk, 0, nch - 1)
@@ -488,35 +500,28 @@ def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk, rows=None):
     if cols.sum() < 0.5 * len(t):
         return None
     V = V[:, cols]
-    # off the plate (a streak near the rim): the nearest sample on the plate along s
-    near = None
-    if not V.all():
-        idx = np.where(V, np.arange(len(sft))[:, None], -1)
-        first = np.maximum.accumulate(idx, axis=0)
-        idx2 = np.where(V, np.arange(len(sft))[:, None], len(sft))
-        last = np.minimum.accumulate(idx2[::-1], axis=0)[::-1]
+    mxc, myc = mx[:, cols], my[:, cols]             # (copies)
+    # Off the plate (a strip's corners near the rim): the nearest sample on the plate along s.
+    # Only the few columns that leave the plate; the samples are taken there (remap is
+    # pointwise: the same values as sampling the whole strip and moving them).
+    bad = np.flatnonzero(~V.all(axis=0))
+    if bad.size:
+        Vb = V[:, bad]
+        ri = np.arange(len(sft), dtype=np.int32)[:, None]
+        first = np.maximum.accumulate(np.where(Vb, ri, -1), axis=0)
+        last = np.minimum.accumulate(np.where(Vb, ri, len(sft))[::-1], axis=0)[::-1]
         near = np.clip(np.where(first >= 0, first, last), 0, len(sft) - 1)
+        mxc[:, bad] = np.take_along_axis(mxc[:, bad], near, axis=0)
+        myc[:, bad] = np.take_along_axis(myc[:, bad], near, axis=0)
+    fr = frac
     if rows is not None:
-        # only these rows' samples (each taken where the whole strip's would be: remap is
-        # pointwise), and their profiles
-        mxc, myc = mx[:, cols], my[:, cols]
-        if near is not None:
-            mxc = np.take_along_axis(mxc, near[rows], axis=0)
-            myc = np.take_along_axis(myc, near[rows], axis=0)
-        else:
-            mxc, myc = mxc[rows], myc[rows]
-        S = cv2.remap(g, mxc, myc, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        P = _running_median_cols(S, chunk, 5)
-        lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
-        C = P - (lo_side[None, :] * (1 - frac[rows]) + hi_side[None, :] * frac[rows])
-        return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=rows)
-    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
-    if near is not None:
-        S = np.take_along_axis(S, near, axis=0)
+        # only these rows' samples and their profiles (each row's profile is its own)
+        mxc, myc, fr = mxc[rows], myc[rows], frac[rows]
+    S = cv2.remap(g, mxc, myc, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     P = _running_median_cols(S, chunk, 5)
     lo_side, hi_side = P[:edge].mean(axis=0), P[-edge:].mean(axis=0)
-    C = P - (lo_side[None, :] * (1 - frac) + hi_side[None, :] * frac)
-    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=None)
+    C = P - (lo_side[None, :] * (1 - fr) + hi_side[None, :] * fr)
+    return dict(C=C, cols=cols, t=t, L=L, mx=mx, my=my, nx=nx, ny=ny, sft=sft, rows=rows)
 
 
 def _median_rows(X: np.ndarray) -> np.ndarray:
