@@ -297,10 +297,17 @@ def _pct(a: np.ndarray, sel: np.ndarray, q, step: int = 3):
     return np.percentile(v, q)
 
 
+def _block_median(grid: np.ndarray, k: int) -> np.ndarray:
+    """``ndimage.median_filter(grid, size=k, mode="nearest")`` for odd ``k`` on a small block grid
+    without NaN, the same values ~2x faster (one partition of the k x k windows)."""
+    w = np.lib.stride_tricks.sliding_window_view(np.pad(grid, k // 2, mode="edge"), (k, k))
+    w = w.reshape(*grid.shape, k * k)
+    return np.partition(w, k * k // 2, axis=-1)[..., k * k // 2]
+
+
 def _replace_sand_blocks(grid: np.ndarray, sign: float, rounds: int = 2) -> np.ndarray:
     """Block background values that sit toward the sand's side (``sign`` +1: brighter) of their
     3 x 3 neighbourhood's median by more than 3 robust deviations take that median; NaN kept."""
-    from scipy import ndimage
 
     x = np.asarray(grid, np.float64).copy()
     ok = np.isfinite(x)
@@ -308,7 +315,7 @@ def _replace_sand_blocks(grid: np.ndarray, sign: float, rounds: int = 2) -> np.n
         return x
     for _ in range(rounds):
         f = np.where(np.isfinite(x), x, np.nanmedian(x))
-        med = ndimage.median_filter(f, size=3, mode="nearest")
+        med = _block_median(f, 3)
         dev = sign * (x - med)
         dd = dev[ok]
         scale = 1.4826 * float(np.median(np.abs(dd - np.median(dd)))) + 1e-9
@@ -476,7 +483,14 @@ def _running_median_cols(S: np.ndarray, chunk: int, n_chunks: int) -> np.ndarray
     i0 = np.minimum(pos.astype(np.int64), max(nch - 2, 0))
     w = pos - i0
     i1 = np.minimum(i0 + 1, nch - 1)
-    return M[:, i0] * (1 - w) + M[:, i1] * w
+    # (= M[:, i0] * (1 - w) + M[:, i1] * w, with 3x fewer temporaries)
+    M = M.astype(np.float64)
+    out = np.take(M, i0, axis=1)
+    out *= 1 - w
+    hi = np.take(M, i1, axis=1)
+    hi *= w
+    out += hi
+    return out
 
 
 def _strip(g, plate_u8, center, Rs, a, r0, half, edge, chunk, rows=None):
@@ -1066,7 +1080,7 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
     # Specular streaks out first: the background cannot follow a band this narrow.
     from scipy import ndimage
     medf = np.where(np.isfinite(med), med, np.nanmedian(med))
-    ref_h = _fill_smooth_upsample(ndimage.median_filter(medf, size=5, mode="nearest"), b, g.shape,
+    ref_h = _fill_smooth_upsample(_block_median(medf, 5), b, g.shape,
                                   step=2)
     e2_g = _grain_energy_h(g)       # (shared by the streak and the highlight texture tests)
     g2 = _destreak(g, plate, (cxs, cys), Rs, ref_h, sand_brighter, details, e2h=e2_g, gh=gh)

@@ -373,3 +373,47 @@ def test_strip_rows_equal_those_rows_of_the_whole_strip(r0):
     assert whole["rows"] is None and np.array_equal(part["rows"], rows)
     assert np.array_equal(part["cols"], whole["cols"])
     assert np.array_equal(part["C"], whole["C"][rows])
+
+
+@pytest.mark.parametrize("r0", [0.0, 70.0])
+def test_strip_samples_off_the_plate_take_an_on_plate_neighbour_along_s(r0):
+    import cv2
+
+    from chladni_vision.segment import _running_median_cols, _strip, _strip_geometry
+
+    rng = np.random.default_rng(7)
+    g = rng.normal(100, 10, (180, 190)).astype(np.float32)
+    c, R = (95.0, 90.0), 80.0
+    plate_u8 = plate_mask(g.shape, c, R, bolt_radius_over_a=0.1).astype(np.uint8)
+    half, edge, chunk = _strip_geometry(R)
+    st = _strip(g, plate_u8, c, R, 0.4, r0, half, edge, chunk)
+    # reference: sample the whole strip, then move each off-plate sample to the nearest
+    # on-plate one along s before it (else the first after it), column by column
+    mx, my, cols = st["mx"], st["my"], st["cols"]
+    V = cv2.remap(plate_u8, mx, my, cv2.INTER_NEAREST, borderValue=0)[:, cols] > 0
+    S = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, cols]
+    assert not V.all()                              # the corners (and the bolt) leave the plate
+    for j in range(S.shape[1]):
+        on = np.flatnonzero(V[:, j])
+        for i in np.flatnonzero(~V[:, j]):
+            below, above = on[on < i], on[on > i]
+            S[i, j] = S[below[-1] if below.size else above[0], j]
+    P = _running_median_cols(S, chunk, 5)
+    frac = (st["sft"][:, None] + half) / (2.0 * half)
+    want = P - (P[:edge].mean(axis=0)[None] * (1 - frac) + P[-edge:].mean(axis=0)[None] * frac)
+    assert np.array_equal(st["C"], want)
+
+
+@pytest.mark.parametrize("k", [3, 5])
+def test_block_median_is_ndimage_median_filter(k):
+    from scipy import ndimage
+
+    from chladni_vision.segment import _block_median
+
+    rng = np.random.default_rng(k)
+    for shape in ((44, 44), (7, 3), (2, 9)):
+        x = np.round(rng.normal(size=shape), 1)                   # ties too
+        for dt in (np.float64, np.float32):
+            want = ndimage.median_filter(x.astype(dt), size=k, mode="nearest")
+            got = _block_median(x.astype(dt), k)
+            assert got.dtype == want.dtype and np.array_equal(got, want)
