@@ -801,6 +801,30 @@ POWDER_RAMP_OF_WIDTH = 2.0
 POWDER_RIM_BAND_OVER_A = 0.94
 #: ... and from here (fading in over 0.03 a) faint powder lowers the evidence as it is.
 POWDER_RIM_FADE_OVER_A = 0.90
+#: A free edge's rim mound cut off by the rim margin, seen in segment's rim_profile: the density
+#: rises over the last POWDER_RIM_RISE_FROM_OVER_A of the radius by POWDER_RIM_RISE_MIN at least,
+#: and gradually, like a mound (at 0.975-0.985 a already POWDER_RIM_RISE_SHAPE of the rise out to
+#: 0.995 a); a clamped rim's edge, blur or bevel is a step within the last ~0.015 a.
+POWDER_RIM_RISE_FROM_OVER_A = 0.93
+POWDER_RIM_RISE_MIN = 0.03
+POWDER_RIM_RISE_SHAPE = 0.15
+#: Keep of the powder evidence only what its mirror image through the centre confirms.
+POWDER_POINT_SYMMETRIC = True
+
+
+def _rim_mound(rim_profile) -> bool:
+    """Whether segment's rim_profile shows a free edge's powder mound against the rim."""
+    if rim_profile is None:
+        return False
+    r, d = np.asarray(rim_profile, float)
+    ok = np.isfinite(d)
+    inner = ok & (r > POWDER_RIM_RISE_FROM_OVER_A) & (r < 0.975)
+    mid, end = ok & (r > 0.975) & (r < 0.985), ok & (r > 0.985)
+    if not (inner.any() and mid.any() and end.any()):
+        return False
+    low = float(d[inner].min())
+    rise = float(d[end].mean()) - low
+    return rise >= POWDER_RIM_RISE_MIN and float(d[mid].mean()) - low >= POWDER_RIM_RISE_SHAPE * rise
 
 
 @functools.lru_cache(maxsize=4)
@@ -854,6 +878,23 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     mound = opened > t
     rim = r > POWDER_RIM_BAND_OVER_A
     mound[rim] |= raw[rim] > t
+    if _rim_mound(details.get("rim_profile")):
+        # The rim mound lies beyond the analysed disc: the outer nodal circle is midway to it.
+        # It is as modulated as the mode (w ~ cos m theta at the rim: bare where a diameter meets
+        # the rim), so it stands only at the angles where its foot shows inside the disc.
+        cyh, cxh = mo["m01"] / mo["m00"], mo["m10"] / mo["m00"]
+        foot = (r > 0.955) & (ph > 0)
+        out = (r > POWDER_RIM_BAND_OVER_A) & (ph == 0)
+        yy, xx = np.nonzero(foot | out)
+        nb = 180                                    # (2 deg: sectors of m <= 12 resolved)
+        b = ((np.arctan2(yy - cyh, xx - cxh) + np.pi) * (nb / (2 * np.pi))).astype(int) % nb
+        f = foot[yy, xx]
+        cnt = np.bincount(b[f], minlength=nb)
+        prof = np.bincount(b[f], weights=raw[yy[f], xx[f]], minlength=nb) / np.maximum(cnt, 1)
+        prof = np.convolve(np.r_[prof[-1:], prof, prof[:1]], np.ones(3) / 3, "valid")
+        on = prof > 0.5 * prof[cnt > 0].mean() if (cnt > 0).any() else np.zeros(nb, bool)
+        keep = ~f & on[b]
+        mound[yy[keep], xx[keep]] = True
     # A mound has no bare core (a dense heap's core can come out hollow when the background rides
     # up on it): bare holes smaller than a mound are filled.
     bare = (~mound).astype(np.uint8)
@@ -865,6 +906,15 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     e = np.minimum(dist / max(POWDER_RAMP_OF_WIDTH * width * Rh, 1.0), 1.0)
     fade = np.clip((r - POWDER_RIM_FADE_OVER_A) / 0.03, 0.0, 1.0)
     e *= 1.0 - fade * np.sqrt(np.clip(raw, 0.0, 1.0))
+    if POWDER_POINT_SYMMETRIC:
+        # |w(r, theta + 180)| = |w(r, theta)| for every mode of a round plate: a nodal line at p
+        # is one at -p. A bare patch on one side only (glare hiding a mound, powder blown off)
+        # is no nodal line.
+        # (about the nearest half pixel: an exact pixel map, no blur of the ridges)
+        cx2, cy2 = round(2 * mo["m10"] / mo["m00"]), round(2 * mo["m01"] / mo["m00"])
+        flip = np.float32([[-1, 0, cx2], [0, -1, cy2]])
+        e = np.minimum(e, cv2.warpAffine(e.astype(np.float32), flip, e.shape[::-1],
+                                         flags=cv2.INTER_LINEAR, borderValue=0.0))
     e = cv2.resize(e.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
     e[~plate] = 0
     return e

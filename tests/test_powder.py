@@ -81,6 +81,75 @@ def test_thin_powder_is_a_mound_only_against_the_rim():
     assert p[np.argmin(np.abs(rr - rim_r))] < 0.1
 
 
+def _rim_profile(d_full):
+    """segment's rim_profile (0.80-0.995 a in 0.005 a rings) of the density before the rim margin."""
+    rr = _r()
+    r = 0.8025 + 0.005 * np.arange(39)
+    prof = [d_full[(rr >= a - 0.0025) & (rr < a + 0.0025)].mean() for a in r]
+    return np.vstack([r, prof])
+
+
+def test_free_edge_rim_mound_cut_off_by_the_rim_margin_bounds_the_outer_band():
+    # A free edge's rim mound lies beyond the analysed disc (0.985 a): only its foot (0.96-0.985
+    # a) and segment's rim_profile show it. The outer nodal circle, midway between the last
+    # mound ring (0.72 a) and the rim mound, must be a ridge. The foot's density (< 0.2) is far
+    # below the threshold.
+    r = _r()
+    plate = plate_mask((SIZE, SIZE), C, R) & (r < 0.985)
+    full = np.clip(_ring(r, 0.72, 0.06) + 0.25 * _ring(r, 1.02, 0.035), 0, 1).astype(np.float32)
+    d = full * plate
+    det = {**DETAILS, "width_over_a": 0.07, "rim_profile": _rim_profile(full)}
+    rr, p = _profile(powder_evidence(d, plate, det), plate)
+    sel = (rr > 0.8) & (rr < 0.983)
+    peak = rr[sel][np.nanargmax(p[sel])]
+    assert 0.86 < peak < 0.92, peak
+    assert p[np.argmin(np.abs(rr - 0.98))] < 0.6 * np.nanmax(p[sel])
+    # A clamped rim (a node): the rim profile shows only the edge's step within the last
+    # 0.01 a (the rim itself, a bevel): no mound, the band stays open to the rim.
+    edge = (0.6 * (r > 0.988)).astype(np.float32)
+    full2 = np.clip(_ring(r, 0.72, 0.06), 0, 1).astype(np.float32) + edge
+    d2 = full2 * plate
+    rr, p2 = _profile(powder_evidence(d2, plate, {**det, "rim_profile": _rim_profile(full2)}), plate)
+    assert p2[np.argmin(np.abs(rr - 0.98))] > 0.95 * np.nanmax(p2[sel])
+
+
+def test_rim_mound_stands_only_where_its_foot_shows():
+    # A free plate (m = 2): w ~ cos 2 theta at the rim, so the rim mound is four arcs and the
+    # rim is bare where the nodal diameters (45 and 135 deg) meet it: there the evidence of the
+    # diameters must run on up to the analysed disc's edge.
+    r = _r()
+    yy, xx = np.mgrid[:SIZE, :SIZE]
+    th = np.arctan2(yy - C[1], xx - C[0])
+    plate = plate_mask((SIZE, SIZE), C, R) & (r < 0.985)
+    lobes = np.abs(np.cos(2 * th)) ** 2
+    full = np.clip((_ring(r, 0.55, 0.12) + 0.3 * _ring(r, 1.02, 0.035)) * lobes, 0, 1).astype(np.float32)
+    det = {**DETAILS, "width_over_a": 0.07, "rim_profile": _rim_profile(full)}
+    e = powder_evidence(full * plate, plate, det)
+    at = lambda deg, rad: e[int(round(C[1] + rad * R * np.sin(np.deg2rad(deg)))),
+                            int(round(C[0] + rad * R * np.cos(np.deg2rad(deg))))]
+    assert at(45, 0.97) > 0.9 and at(135, 0.97) > 0.9
+    assert at(0, 0.975) < 0.3 and at(90, 0.975) < 0.3
+
+
+def test_one_sided_bare_patch_is_no_nodal_line():
+    # |w| is point-symmetric for every mode of a round plate: glare hiding an arc of a mound ring
+    # on one side leaves a wide bare patch there, its mirror image through the centre is mound.
+    # The patch must not outshine the nodal circles.
+    r = _r()
+    yy, xx = np.mgrid[:SIZE, :SIZE]
+    th = np.degrees(np.arctan2(yy - C[1], xx - C[0]))
+    plate = plate_mask((SIZE, SIZE), C, R)
+    d = _ring(r, 0.3, 0.06) + _ring(r, 0.62, 0.06) * ~((np.abs(th + 45) < 25))
+    d = np.clip(d, 0, 1).astype(np.float32) * plate
+    e = powder_evidence(d, plate, {**DETAILS, "width_over_a": 0.07})
+    rr, p = _profile(e, plate)
+    ridge = p[np.argmin(np.abs(rr - 0.46))]
+    x, y = C[0] + 0.62 * R * np.cos(np.deg2rad(-45)), C[1] + 0.62 * R * np.sin(np.deg2rad(-45))
+    assert e[int(round(y)), int(round(x))] < 0.2 * ridge
+    # the mirror side's mound is untouched and the circles keep their ridge
+    assert ridge > 0.6
+
+
 def test_nodal_evidence_dispatches_on_the_particles():
     plate = plate_mask((SIZE, SIZE), C, R)
     d = (np.clip(_ring(_r(), 0.5, 0.05), 0, 1) * plate).astype(np.float32)
@@ -94,7 +163,9 @@ def test_nodal_evidence_dispatches_on_the_particles():
     # one evidence per reading, shared read-only by its callers; another reading gets its own
     assert nodal_evidence(powder) is e and not e.flags.writeable
     other = SandMask(**{**powder.__dict__, "density": np.ascontiguousarray(d[::-1])})
-    assert np.abs(nodal_evidence(other) - e[::-1]).max() < 0.05 and nodal_evidence(other) is not e
+    # (the half grid of an odd size does not flip exactly: the crests of the tents move a little)
+    diff = np.abs(nodal_evidence(other) - e[::-1])
+    assert diff.mean() < 0.02 and diff.max() < 0.15 and nodal_evidence(other) is not e
     # no segment details (a hand-made SandMask): the radius comes from the plate's area
     bare = SandMask(**{**sand.__dict__, "particles": "antinodes", "details": {}})
     assert np.abs(nodal_evidence(bare) - e).mean() < 0.05
