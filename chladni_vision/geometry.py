@@ -849,7 +849,10 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     (turned or brushed plate texture, scratches, stray grains) and would otherwise split a bare
     band in two. At a free edge the rim is an antinode and its powder hugs the rim, thinner than
     the opening once the rim margin has cut it: beyond POWDER_RIM_BAND_OVER_A the plain density
-    marks mounds, and near the rim the faint powder lowers the evidence as it is.
+    marks mounds, and near the rim the faint powder lowers the evidence as it is; when the rim
+    margin has cut the rim mound off altogether, segment's rim_profile shows it (_rim_mound) and
+    the ring just outside the disc is a mound where its foot shows. |w| is point-symmetric for
+    every mode of a round plate: the evidence is kept only where its mirror image confirms it.
 
     density: segment's density (float in [0, 1]); plate: the analysed disc (bool); details:
     segment's details (``width_over_a``, ``threshold``, ``work_radius_px``, ``work_scale``; the
@@ -884,7 +887,8 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
         # the rim), so it stands only at the angles where its foot shows inside the disc.
         cyh, cxh = mo["m01"] / mo["m00"], mo["m10"] / mo["m00"]
         foot = (r > 0.955) & (ph > 0)
-        out = (r > POWDER_RIM_BAND_OVER_A) & (ph == 0)
+        # (a thin ring outside the disc: the distances inside are to its inner edge)
+        out = (r > POWDER_RIM_BAND_OVER_A) & (r < 1.02) & (ph == 0)
         yy, xx = np.nonzero(foot | out)
         nb = 180                                    # (2 deg: sectors of m <= 12 resolved)
         b = ((np.arctan2(yy - cyh, xx - cxh) + np.pi) * (nb / (2 * np.pi))).astype(int) % nb
