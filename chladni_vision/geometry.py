@@ -808,8 +808,6 @@ POWDER_RIM_FADE_OVER_A = 0.90
 POWDER_RIM_RISE_FROM_OVER_A = 0.93
 POWDER_RIM_RISE_MIN = 0.03
 POWDER_RIM_RISE_SHAPE = 0.15
-#: Keep of the powder evidence only what its mirror image through the centre confirms.
-POWDER_POINT_SYMMETRIC = True
 
 
 def _rim_mound(rim_profile) -> bool:
@@ -851,8 +849,7 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     the opening once the rim margin has cut it: beyond POWDER_RIM_BAND_OVER_A the plain density
     marks mounds, and near the rim the faint powder lowers the evidence as it is; when the rim
     margin has cut the rim mound off altogether, segment's rim_profile shows it (_rim_mound) and
-    the ring just outside the disc is a mound where its foot shows. |w| is point-symmetric for
-    every mode of a round plate: the evidence is kept only where its mirror image confirms it.
+    the ring just outside the disc is a mound where its foot shows.
 
     density: segment's density (float in [0, 1]); plate: the analysed disc (bool); details:
     segment's details (``width_over_a``, ``threshold``, ``work_radius_px``, ``work_scale``; the
@@ -910,15 +907,6 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     e = np.minimum(dist / max(POWDER_RAMP_OF_WIDTH * width * Rh, 1.0), 1.0)
     fade = np.clip((r - POWDER_RIM_FADE_OVER_A) / 0.03, 0.0, 1.0)
     e *= 1.0 - fade * np.sqrt(np.clip(raw, 0.0, 1.0))
-    if POWDER_POINT_SYMMETRIC:
-        # |w(r, theta + 180)| = |w(r, theta)| for every mode of a round plate: a nodal line at p
-        # is one at -p. A bare patch on one side only (glare hiding a mound, powder blown off)
-        # is no nodal line.
-        # (about the nearest half pixel: an exact pixel map, no blur of the ridges)
-        cx2, cy2 = round(2 * mo["m10"] / mo["m00"]), round(2 * mo["m01"] / mo["m00"])
-        flip = np.float32([[-1, 0, cx2], [0, -1, cy2]])
-        e = np.minimum(e, cv2.warpAffine(e.astype(np.float32), flip, e.shape[::-1],
-                                         flags=cv2.INTER_LINEAR, borderValue=0.0))
     e = cv2.resize(e.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
     e[~plate] = 0
     return e

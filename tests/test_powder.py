@@ -131,25 +131,6 @@ def test_rim_mound_stands_only_where_its_foot_shows():
     assert at(0, 0.975) < 0.3 and at(90, 0.975) < 0.3
 
 
-def test_one_sided_bare_patch_is_no_nodal_line():
-    # |w| is point-symmetric for every mode of a round plate: glare hiding an arc of a mound ring
-    # on one side leaves a wide bare patch there, its mirror image through the centre is mound.
-    # The patch must not outshine the nodal circles.
-    r = _r()
-    yy, xx = np.mgrid[:SIZE, :SIZE]
-    th = np.degrees(np.arctan2(yy - C[1], xx - C[0]))
-    plate = plate_mask((SIZE, SIZE), C, R)
-    d = _ring(r, 0.3, 0.06) + _ring(r, 0.62, 0.06) * ~((np.abs(th + 45) < 25))
-    d = np.clip(d, 0, 1).astype(np.float32) * plate
-    e = powder_evidence(d, plate, {**DETAILS, "width_over_a": 0.07})
-    rr, p = _profile(e, plate)
-    ridge = p[np.argmin(np.abs(rr - 0.46))]
-    x, y = C[0] + 0.62 * R * np.cos(np.deg2rad(-45)), C[1] + 0.62 * R * np.sin(np.deg2rad(-45))
-    assert e[int(round(y)), int(round(x))] < 0.2 * ridge
-    # the mirror side's mound is untouched and the circles keep their ridge
-    assert ridge > 0.6
-
-
 def test_nodal_evidence_dispatches_on_the_particles():
     plate = plate_mask((SIZE, SIZE), C, R)
     d = (np.clip(_ring(_r(), 0.5, 0.05), 0, 1) * plate).astype(np.float32)
@@ -163,9 +144,7 @@ def test_nodal_evidence_dispatches_on_the_particles():
     # one evidence per reading, shared read-only by its callers; another reading gets its own
     assert nodal_evidence(powder) is e and not e.flags.writeable
     other = SandMask(**{**powder.__dict__, "density": np.ascontiguousarray(d[::-1])})
-    # (the half grid of an odd size does not flip exactly: the crests of the tents move a little)
-    diff = np.abs(nodal_evidence(other) - e[::-1])
-    assert diff.mean() < 0.02 and diff.max() < 0.15 and nodal_evidence(other) is not e
+    assert np.abs(nodal_evidence(other) - e[::-1]).max() < 0.05 and nodal_evidence(other) is not e
     # no segment details (a hand-made SandMask): the radius comes from the plate's area
     bare = SandMask(**{**sand.__dict__, "particles": "antinodes", "details": {}})
     assert np.abs(nodal_evidence(bare) - e).mean() < 0.05
