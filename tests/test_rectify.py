@@ -411,6 +411,32 @@ def test_a_ring_ends_on_a_clean_circle(clean_fraction, is_ring):
         assert abs(found[0][2] - 205.0) < 1.5 and abs(found[0][3] - 205.0) < 1.5
 
 
+@pytest.mark.parametrize("b_px", [250.0, 180.0, 130.0])
+@pytest.mark.parametrize("kind", ["line", "ring"])
+def test_a_ring_ends_on_a_step_not_a_sand_line(kind, b_px):
+    """A dark plate on a white table with a broad sand line at 0.83-0.9 of its size: the band
+    between the border and the line is smooth and ends cleanly, but beyond the line the plate
+    resumes, so it is no clamp ring. On a tilted view a window starting just inside the band's
+    end lies on the line (minor axis: 0.15 b is ~ the line's width) and took it for one. A
+    ring whose inside stays at the line's level (a membrane) is still found."""
+    from chladni_vision.rectify.rim import _ring_inner
+
+    h, w = 400, 600
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    s = np.hypot((xx - 300) / 250.0, (yy - 200) / b_px)      # 1 on the plate's border
+    img = np.full((h, w), 200.0, np.float32)                  # white table
+    img[s < 1] = 50.0                                         # dark plate (or ring)
+    if kind == "line":
+        img[(s < 0.9) & (s >= 0.83)] = 95.0                   # sand, the plate again beyond
+    else:
+        img[s < 0.9] = 95.0                                   # a membrane inside a ring
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    found = _ring_inner(img, (300.0, 200.0, 250.0, b_px, 0.0))
+    assert (found is not None) is (kind == "ring")
+    if found is not None:
+        assert abs(found[0][2] - 225.0) < 1.5 and abs(found[0][3] - 0.9 * b_px) < 1.5   # px
+
+
 def test_the_plate_not_the_cleanest_circle_on_the_table():
     """A lid on the table is a perfect circle; the plate's edge, broken by sand heaped across
     it on 40 % of its perimeter, fits only ~65 % of its angles. The plate (13x the lid's area)

@@ -378,12 +378,16 @@ def _ring_inner(img, outer, n=180):
     if inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
         return None
     # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
-    # on a plate, whose level on both sides is the plate's).
-    depth = (k[:, None] - s[None, :]) * L[:, None]    # px inside the found edge
-    win = (depth >= max(2.0, 0.03 * e[3])) & (depth <= 0.15 * e[3])
-    ins = _row_medians(prof, win)
-    contrast = np.abs(ins - ref)
-    sustained = np.nanmean(np.where(good, contrast > tau, np.nan))
+    # on a plate, whose level on both sides is the plate's): a STEP, unlike the band both just
+    # inside the edge and beyond a line's width (5-18 % of the local radius in). Either window
+    # alone passes lines: the near one starts on the line (quick grid0059, black steel, a white
+    # nodal circle at 0.89 a: 0.61), the far one reads wear and sand (quick rim0013: 0.83).
+    frac = k[:, None] - s[None, :]                    # fraction of the local radius inside the edge
+    depth = frac * L[:, None]                         # px inside the found edge
+    near = (depth >= max(2.0, 0.03 * e[3])) & (depth <= 0.15 * e[3])
+    far = (depth >= 2.0) & (frac >= 0.05) & (frac <= 0.18)
+    sustained = min(float(np.nanmean(np.where(good, np.abs(_row_medians(prof, win) - ref) > tau, np.nan)))
+                    for win in (near, far))
     if not sustained >= 0.6:
         return None
     return e, tau, {"ring_inner_over_outer": float(e[2] / outer[2]), "ring_sustained": float(sustained),
@@ -627,6 +631,43 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
     return soft, None
 
 
+def _inside_hard_shadow(img, small, e, sx, borders):
+    """The plate's (or clamp ring's) border inside a border e that is it and its HARD shadow, or
+    None. A lamp's shadow as crisp as the plate's edge gives no softness to tell it by; what
+    tells it: e follows a credible border b inside it on the lit side and leaves it in a
+    crescent, b is crisp all round (_MAX_SOFT_OWN_EDGE) and fits better than e, and the
+    crescent is darker than the table beyond e (a shadow darkens what it falls on). A nodal
+    circle or a ring's inner edge is concentric with e, not a crescent against it."""
+    n = 180
+    pts, nrm, _ = _ellipse_points(e, n)
+    h, w = img.shape
+    tol = max(1.5, 0.01 * e[3])
+    for b in sorted(borders, key=lambda b: -b[0][2] * b[0][3]):
+        if (b[0][3] >= e[3] or _same(b[0], e) or _concentric_with(b[0], e) or b[1] <= e_fit_of(borders, e)
+                or _soft_fraction(small, b[0], sx) > _MAX_SOFT_OWN_EDGE):
+            continue
+        d = ellipse_distance(b[0], pts)                  # > 0: outside b
+        on, cres = np.abs(d) <= tol, d > max(3.0, 0.02 * e[3])
+        if on.mean() < 0.25 or cres.mean() < 0.2 or d.max() < 0.04 * e[3]:
+            continue
+        far = max(3.0, 0.04 * e[3])
+        q_in = pts[cres] - 0.5 * d[cres, None] * nrm[cres]
+        q_out = pts[cres] + far * nrm[cres]
+        okv = ((q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1))
+        if okv.sum() < 10:
+            continue
+        table, crescent = _sample(img, q_out[okv]), _sample(img, q_in[okv])
+        tau = max(8.0, 4.0 * 1.4826 * float(np.median(np.abs(np.diff(table)))))
+        if float(np.mean(table - crescent > tau)) >= 0.6:
+            return b
+    return None
+
+
+def e_fit_of(borders, e):
+    """The fit of border e among ``borders`` (0 when it is not one of them)."""
+    return max((b[1] for b in borders if b[0] is e or _same(b[0], e, 0.001)), default=0.0)
+
+
 def _runs_along(e, pts) -> bool:
     """The points lie on ellipse e or at a constant distance outside it (up to 15 % of its
     size: a clamp ring's width)."""
@@ -751,6 +792,14 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             details["shadow"] = "soft border"
             chosen = nb
             best = nb[0]
+        elif _ring_inner(E.img, best) is None:
+            # Not a ring's outer edge (whose inner edge is concentric with it): a crisp border
+            # inside, in a crescent, is the plate or ring and e adds its hard shadow.
+            hb = _inside_hard_shadow(E.img, small, best, sx, credible)
+            if hb is not None:
+                details["shadow_outer_px"] = _scale_ellipse(best, sx)
+                details["shadow"] = "hard crescent"
+                chosen, best = hb, hb[0]
         _, sg, cov, _ = _support(E, best, 1.5)
         pol = int(np.sign(np.sum(sg))) if len(sg) and abs(np.mean(sg)) >= 0.8 else 0
         mode = "outer"
