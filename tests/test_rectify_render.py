@@ -340,3 +340,22 @@ def test_clamp_ring_inside_a_hard_lamps_shadow():
     truth_c = np.array(r.truth["plate"]["center_px"])
     assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 3.0      # px (55 before)
     assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.02
+
+
+@pytest.mark.slow
+def test_clamp_ring_inside_a_hard_crescent_shadow():
+    """One low lamp, hard light: the ring's shadow on the mat is as crisp as the ring, so the
+    outermost border (ring and shadow) is soft nowhere. The ring's own border inside it, crisp,
+    fitting better, off-centre from it and leaving it in a crescent darker than the mat and
+    unlike the ring, is the ring; the rim is its inner edge (55 px and +17 % before)."""
+    cam = synthetic.default_camera((900, 1200))
+    sc = synthetic.Scene(model="clamped-membrane", m=1, n=3, camera=cam, rig=None,
+                         pose=synthetic.Pose(tilt_deg=1.5, tilt_azimuth_deg=160, roll_deg=7, fill=0.75),
+                         look=synthetic.Look(plate="drum-clear", table="green-mat", clutter=7),
+                         degrade=synthetic.Degradations(hard_light=0.85, light_angle_deg=65.0))
+    r = synthetic.render(sc, seed=0)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and rect.details["shadow"] == "hard crescent" and "ring_outer_px" in rect.details
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 2.0      # px (55 before)
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.01

@@ -636,8 +636,9 @@ def _inside_hard_shadow(img, small, e, sx, borders):
     None. A lamp's shadow as crisp as the plate's edge gives no softness to tell it by; what
     tells it: e follows a credible border b inside it on the lit side and leaves it in a
     crescent, b is crisp all round (_MAX_SOFT_OWN_EDGE) and fits better than e, and the
-    crescent is darker than the table beyond e (a shadow darkens what it falls on). A nodal
-    circle or a ring's inner edge is concentric with e, not a crescent against it."""
+    crescent is darker than the table beyond e (a shadow darkens what it falls on) and unlike
+    the plate just inside b. A nodal circle or a ring's inner edge is concentric with e, not a
+    crescent against it."""
     n = 180
     pts, nrm, _ = _ellipse_points(e, n)
     h, w = img.shape
@@ -656,9 +657,14 @@ def _inside_hard_shadow(img, small, e, sx, borders):
         okv = ((q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1))
         if okv.sum() < 10:
             continue
+        q_plate = pts[cres] - (d[cres, None] + max(3.0, 0.03 * e[3])) * nrm[cres]   # just inside b
         table, crescent = _sample(img, q_out[okv]), _sample(img, q_in[okv])
+        plate = _sample(img, q_plate[okv])
         tau = max(8.0, 4.0 * 1.4826 * float(np.median(np.abs(np.diff(table)))))
-        if float(np.mean(table - crescent > tau)) >= 0.6:
+        # A shadow is the table darkened, unlike the plate beside it all along (>= 0.8); a dark
+        # clamp ring's own band between two of its borders is like the ring (quick rim0026,
+        # black rubber, no lamp: 0.61; the shadows 1.0).
+        if float(np.mean(table - crescent > tau)) >= 0.6 and float(np.mean(np.abs(crescent - plate) > tau)) >= 0.8:
             return b
     return None
 
@@ -792,9 +798,7 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             details["shadow"] = "soft border"
             chosen = nb
             best = nb[0]
-        elif _ring_inner(E.img, best) is None:
-            # Not a ring's outer edge (whose inner edge is concentric with it): a crisp border
-            # inside, in a crescent, is the plate or ring and e adds its hard shadow.
+        else:
             hb = _inside_hard_shadow(E.img, small, best, sx, credible)
             if hb is not None:
                 details["shadow_outer_px"] = _scale_ellipse(best, sx)
