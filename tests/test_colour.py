@@ -136,26 +136,42 @@ def test_to_grey_keeps_grey_for_grey_sand():
     assert _line_dprime(g, truth, c, R) > 0.9 * _line_dprime(lum, truth, c, R)
 
 
-@pytest.mark.slow
-def test_red_sand_on_grey_steel_takes_the_colour_path(tmp_path):
-    # Sparse red sand on grey steel (brushed texture): grey contrast is weak and shows the wrong pattern, the
-    # reduced decode's gain sends the photo to colour, whose contrast wins and gives the mode.
-    from chladni_vision.pipeline import run_stages
+def _coloured_photo(tmp_path, colour, model, m, n, *, seed, n_grains, tilt_deg, noise, phi_deg=12.0,
+                    glare=0.0, streaks=0):
+    """A marker-rigged render of ``colour`` sand on grey steel (brushed texture), written as a
+    JPEG: (path, render)."""
     from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
         default_rig, render
 
-    sc = Scene(model="clamped-membrane", m=3, n=2, phi_deg=12.0, rig=default_rig(150.0),
+    sc = Scene(model=model, m=m, n=n, phi_deg=phi_deg, rig=default_rig(150.0),
                camera=default_camera((1200, 900), dist=(0.0, 0.0, 0.0, 0.0, 0.0)),
-               pose=Pose(tilt_deg=12.0, tilt_azimuth_deg=40.0, roll_deg=5.0),
-               sand=Sand(n_grains=12000, colour="red"), look=Look(plate="grey-steel"),
-               degrade=Degradations(noise=1.5))
-    rend = render(sc, seed=4)
-    path = tmp_path / "red_on_steel.jpg"
+               pose=Pose(tilt_deg=tilt_deg, tilt_azimuth_deg=40.0, roll_deg=5.0),
+               sand=Sand(n_grains=n_grains, colour=colour), look=Look(plate="grey-steel"),
+               degrade=Degradations(noise=noise, glare=glare, streaks=streaks))
+    rend = render(sc, seed=seed)
+    path = tmp_path / f"{colour}_on_steel.jpg"
     path.write_bytes(rend.jpeg)
+    return path, rend
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("colour,model,m,n,seed,n_grains,tilt_deg,noise,min_gain", [
+    # sparse red sand: grey contrast weak, the wrong pattern in grey
+    ("red", "clamped-membrane", 3, 2, 4, 12000, 12.0, 1.5, COLOUR_GAIN_MIN),
+    # blue sand: grey's texture passes the threshold; colour holds far more
+    ("blue", "clamped-membrane", 1, 2, 2, 30000, 10.0, 1.0, 2.0)])
+def test_coloured_sand_on_grey_steel_takes_the_colour_path(tmp_path, colour, model, m, n, seed,
+                                                           n_grains, tilt_deg, noise, min_gain):
+    # The reduced decode's gain sends the photo to colour, whose contrast wins and gives the mode.
+    from chladni_vision.pipeline import run_stages
+
+    path, rend = _coloured_photo(tmp_path, colour, model, m, n, seed=seed, n_grains=n_grains,
+                                 tilt_deg=tilt_deg, noise=noise)
     st = run_stages(str(path), rig=rend.rig, camera=rend.camera)
     tm = st.timings_ms
-    assert tm.get("colour_gain", 0) > COLOUR_GAIN_MIN and tm.get("colour")
-    assert st.result.status == "ok" and (st.result.m, st.result.n) == (3, 2)
+    assert tm.get("colour_gain", 0) > min_gain and tm.get("colour")
+    assert st.result.status == "ok" and (st.result.m, st.result.n) == (m, n)
+    assert st.sand.details["contrast"] > 5.0
 
 
 @pytest.mark.slow
@@ -164,17 +180,9 @@ def test_coloured_sand_behind_a_streak_is_retried_in_colour(tmp_path, monkeypatc
     # (>= COLOUR_CHECK_CONTRAST, so colour is not looked at first) but grey reads the wrong mode
     # at a low confidence; looking at colour after that failure finds the mode.
     import chladni_vision.pipeline as P
-    from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
-        default_rig, render
 
-    sc = Scene(model="clamped-plate", m=2, n=1, phi_deg=20.0, rig=default_rig(150.0),
-               camera=default_camera((1200, 900), dist=(0.0, 0.0, 0.0, 0.0, 0.0)),
-               pose=Pose(tilt_deg=8.0, tilt_azimuth_deg=40.0, roll_deg=5.0),
-               sand=Sand(n_grains=15000, colour="red"), look=Look(plate="grey-steel"),
-               degrade=Degradations(noise=3.0, glare=0.6, streaks=1))
-    rend = render(sc, seed=1)
-    path = tmp_path / "red_behind_streak.jpg"
-    path.write_bytes(rend.jpeg)
+    path, rend = _coloured_photo(tmp_path, "red", "clamped-plate", 2, 1, seed=1, n_grains=15000,
+                                 tilt_deg=8.0, noise=3.0, phi_deg=20.0, glare=0.6, streaks=1)
     st = P.run_stages(str(path), rig=rend.rig, camera=rend.camera)
     tm = st.timings_ms
     assert tm["grey_contrast"] >= P.COLOUR_CHECK_CONTRAST and tm.get("colour_retry", 0) > 0

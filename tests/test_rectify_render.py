@@ -323,39 +323,28 @@ def test_focal_term_keeps_the_chosen_pose_near_frontal():
     assert c_err < 2.0 * d["centre_uncertainty_mm"] < 2.0
 
 
-def test_clamp_ring_inside_a_hard_lamps_shadow():
-    """A clamp ring on white paper under one low lamp: the outermost border is the ring and its
-    shadow together, soft on part of it. The sharp search inside it (out to 1.2x, where clutter
-    and the shadow's far side end lines first) fits the ring's outer edge on too few angles;
-    the ring's own region border, crisp all round, is taken instead, and the rim is the ring's
-    INNER edge (held rim0017's failure: 55 px and +15 % before)."""
-    cam = synthetic.default_camera((900, 1200))
-    sc = synthetic.Scene(model="clamped-membrane", m=1, n=3, camera=cam, rig=None,
-                         pose=synthetic.Pose(tilt_deg=10.0, tilt_azimuth_deg=160, roll_deg=7, fill=0.75),
-                         look=synthetic.Look(plate="drum-clear", table="white-paper", clutter=7),
-                         degrade=synthetic.Degradations(hard_light=0.85, light_angle_deg=300.0))
-    r = synthetic.render(sc, seed=1)
-    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
-    assert rect and rect.details["shadow"] == "soft border" and "ring_outer_px" in rect.details
-    truth_c = np.array(r.truth["plate"]["center_px"])
-    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 3.0      # px (55 before)
-    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.02
-
-
 @pytest.mark.slow
-def test_clamp_ring_inside_a_hard_crescent_shadow():
-    """One low lamp, hard light: the ring's shadow on the mat is as crisp as the ring, so the
-    outermost border (ring and shadow) is soft nowhere. The ring's own border inside it, crisp,
-    fitting better, off-centre from it and leaving it in a crescent darker than the mat and
-    unlike the ring, is the ring; the rim is its inner edge (55 px and +17 % before)."""
+@pytest.mark.parametrize("table,tilt_deg,light_deg,seed,shadow,tol_px,tol_radius", [
+    # white paper: the outermost border is the ring and its shadow, soft on part of it; the
+    # sharp search inside (out to 1.2x, where clutter and the shadow's far side end lines
+    # first) fits the ring's outer edge on too few angles, so the ring's own region border,
+    # crisp all round, is taken (held rim0017's failure: 55 px and +15 % before)
+    ("white-paper", 10.0, 300.0, 1, "soft border", 3.0, 0.02),
+    # green mat, hard light: the shadow is as crisp as the ring, the outer border soft nowhere;
+    # the ring's own border inside it, crisp, fitting better, off-centre and leaving a crescent
+    # darker than the mat and unlike the ring, is the ring (55 px and +17 % before)
+    ("green-mat", 1.5, 65.0, 0, "hard crescent", 2.0, 0.01)])
+def test_clamp_ring_under_one_low_lamp(table, tilt_deg, light_deg, seed, shadow, tol_px, tol_radius):
+    """A clamp ring (clear drum skin) under one low lamp: the rim is the ring's INNER edge,
+    wherever the ring's shadow makes the outermost border."""
     cam = synthetic.default_camera((900, 1200))
     sc = synthetic.Scene(model="clamped-membrane", m=1, n=3, camera=cam, rig=None,
-                         pose=synthetic.Pose(tilt_deg=1.5, tilt_azimuth_deg=160, roll_deg=7, fill=0.75),
-                         look=synthetic.Look(plate="drum-clear", table="green-mat", clutter=7),
-                         degrade=synthetic.Degradations(hard_light=0.85, light_angle_deg=65.0))
-    r = synthetic.render(sc, seed=0)
+                         pose=synthetic.Pose(tilt_deg=tilt_deg, tilt_azimuth_deg=160, roll_deg=7, fill=0.75),
+                         look=synthetic.Look(plate="drum-clear", table=table, clutter=7),
+                         degrade=synthetic.Degradations(hard_light=0.85, light_angle_deg=light_deg))
+    r = synthetic.render(sc, seed=seed)
     rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
-    assert rect and rect.details["shadow"] == "hard crescent" and "ring_outer_px" in rect.details
+    assert rect and rect.details["shadow"] == shadow and "ring_outer_px" in rect.details
     truth_c = np.array(r.truth["plate"]["center_px"])
-    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 2.0      # px (55 before)
-    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.01
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < tol_px      # px (55 before)
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < tol_radius

@@ -244,30 +244,6 @@ def test_reduced_colour_decode(tmp_path):
         read_reduced_colour(path, 3)
 
 
-@pytest.mark.slow
-def test_weak_grey_contrast_turns_to_colour(tmp_path):
-    # Blue sand on grey steel: grey sees weak contrast (texture passes the threshold) and
-    # the wrong pattern; the reduced colour decode says colour holds far more, and colour
-    # gives the mode.
-    from chladni_vision.pipeline import run_stages
-    from chladni_vision.synthetic import Degradations, Look, Pose, Sand, Scene, default_camera, \
-        default_rig, render
-
-    sc = Scene(model="clamped-membrane", m=1, n=2, phi_deg=17.0, rig=default_rig(150.0),
-               camera=default_camera((1200, 900), dist=(0.0, 0.0, 0.0, 0.0, 0.0)),
-               pose=Pose(tilt_deg=10.0, tilt_azimuth_deg=30.0, roll_deg=8.0),
-               sand=Sand(n_grains=30000, colour="blue"), look=Look(plate="grey-steel"),
-               degrade=Degradations(noise=1.0))
-    rend = render(sc, seed=2)
-    path = tmp_path / "blue_on_steel.jpg"
-    path.write_bytes(rend.jpeg)
-    st = run_stages(str(path), rig=rend.rig, camera=rend.camera)
-    tm = st.timings_ms
-    assert tm.get("colour_gain", 0) > 2.0 and tm.get("colour")
-    assert st.result.status == "ok" and (st.result.m, st.result.n) == (1, 2)
-    assert st.sand.details["contrast"] > 5.0
-
-
 # ---------------------------------------------------------------- fast paths (speed) are exact
 
 def test_plate_mask_cache_hands_out_independent_copies():
