@@ -32,3 +32,24 @@ def test_plate_with_a_sand_broken_rim_beats_a_lid(tilt, seed):
     err_mm = np.hypot(*np.subtract(rect.plate_center_px, r.truth["plate"]["center_px"])) * mm_per_px
     assert err_mm < 4.0       # the rim alone (the pipeline's nodal circles refine it further)
     assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1.0) < 0.01
+
+
+@pytest.mark.slow
+def test_a_rim_broken_all_round_is_found_from_the_sand_region():
+    """Frontal, white sand heaped on the whole clamped rim between black steel and grey wood:
+    no edge arc of the rim is proposed (wood grain and sand arcs win), so no border was found
+    (no_plate). The grainy region's outline starts a border search when nothing else did."""
+    import cv2
+
+    sc = Scene(model="clamped-plate", m=1, n=3, phi_deg=17.0, rig=default_rig(150.0, n_tags=0),
+               camera=default_camera((1200, 900), dist=(-0.04, 0.0, 0.0, 0.0, 0.0)),
+               pose=Pose(tilt_deg=0.0, tilt_azimuth_deg=35.0, roll_deg=7.0),
+               sand=Sand(n_grains=40000, line_width_over_a=0.03), degrade=Degradations(noise=1.0))
+    r = render(sc, seed=100)
+    grey = cv2.imdecode(np.frombuffer(r.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    rect = rectify(grey, r.rig, r.camera)
+    assert rect and rect.method == "rim" and rect.details.get("sand_region_start"), rect.reason
+    mm_per_px = 150.0 / r.truth["plate"]["radius_px"]
+    err_mm = np.hypot(*np.subtract(rect.plate_center_px, r.truth["plate"]["center_px"])) * mm_per_px
+    assert err_mm < 1.0
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1.0) < 0.005

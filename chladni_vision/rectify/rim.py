@@ -558,6 +558,31 @@ _MIN_BIG_SUSTAINED = 0.9
 _MIN_BROKEN_FIT, _MIN_BROKEN_SUSTAINED = 0.35, 0.95
 
 
+def _sand_region(img):
+    """The outline (an ellipse, reduced-image px) of the largest grainy region: grain-scale
+    texture (|img - blur 1.5 px|, smoothed over 6 px) above Otsu's threshold, closed over 15 px;
+    None when there is none."""
+    import cv2
+
+    f = img.astype(np.float32)
+    t = cv2.GaussianBlur(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.5)), (0, 0), 6.0)
+    t8 = cv2.normalize(t, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    _, bw = cv2.threshold(t8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    bw = cv2.morphologyEx(bw, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (15, 15)))
+    n, lab, st, _ = cv2.connectedComponentsWithStats(bw)
+    if n < 2:
+        return None
+    k = 1 + int(np.argmax(st[1:, cv2.CC_STAT_AREA]))
+    cs, _ = cv2.findContours((lab == k).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    c = max(cs, key=len)
+    if len(c) < 5:
+        return None
+    (x, y), (A, B), th = cv2.fitEllipse(c)
+    if B > A:           # the convention of _cv_ellipse: a >= b
+        A, B, th = B, A, th + 90.0
+    return (float(x), float(y), 0.5 * float(A), 0.5 * float(B), float(th) % 180.0)
+
+
 def _encloses_a_fair_border(b, borders) -> bool:
     """Whether broken border ``b`` (fit below _MIN_BORDER_INLIERS) holds a border that fits
     fairly, of at least a quarter of its area: then that one is the plate and ``b`` the outline
@@ -769,8 +794,16 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             sign = int(np.sign(np.sum(sg))) if len(sg) and pol >= 0.8 else 0
             scored.append((e, cov, vis, pol, far, near, step_ok, sign))
         details["candidates"] = len(scored)
-        bounds = _region_borders([c[0] for c in scored] + [e for e in cands if not any(
-            _same(e, c[0], 0.05) for c in scored)], E.img, np.random.default_rng(seed))
+        starts = [c[0] for c in scored] + [e for e in cands if not any(_same(e, c[0], 0.05) for c in scored)]
+        bounds = _region_borders(starts, E.img, np.random.default_rng(seed))
+        if not any(_credible_border(b) for b in bounds):
+            # The plate is where the sand lies: when the edge arcs lead to no credible border (a
+            # rim broken all round by sand heaped on it proposes no arc of its own), the grainy
+            # region's outline starts a border search.
+            sr = _sand_region(small)
+            if sr is not None and _credible_shape(sr, small.shape):
+                bounds += _region_borders([sr], E.img, np.random.default_rng(seed))
+                details["sand_region_start"] = True
         # Edges the old way (coverage by edge pixels, consistent polarity) that are region borders
         # too: a clamp ring's outer edge on a table of about its brightness is too weak for the
         # outermost-peak rule of _boundary, yet clean.
