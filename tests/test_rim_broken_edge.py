@@ -8,8 +8,8 @@ from chladni_vision.rectify import rectify
 from chladni_vision.synthetic import Degradations, Pose, Sand, Scene, default_camera, default_rig, render
 
 
-def _scene(tilt, seed):
-    sc = Scene(model="clamped-plate", m=2, n=2, phi_deg=17.0, rig=default_rig(150.0, n_tags=0),
+def _scene(tilt, seed, m=2, n=2):
+    sc = Scene(model="clamped-plate", m=m, n=n, phi_deg=17.0, rig=default_rig(150.0, n_tags=0),
                camera=default_camera((1200, 900), dist=(-0.04, 0.0, 0.0, 0.0, 0.0)),
                pose=Pose(tilt_deg=tilt, tilt_azimuth_deg=35.0, roll_deg=7.0),
                sand=Sand(n_grains=40000, line_width_over_a=0.03), degrade=Degradations(noise=1.0))
@@ -41,11 +41,7 @@ def test_a_rim_broken_all_round_is_found_from_the_sand_region():
     (no_plate). The grainy region's outline starts a border search when nothing else did."""
     import cv2
 
-    sc = Scene(model="clamped-plate", m=1, n=3, phi_deg=17.0, rig=default_rig(150.0, n_tags=0),
-               camera=default_camera((1200, 900), dist=(-0.04, 0.0, 0.0, 0.0, 0.0)),
-               pose=Pose(tilt_deg=0.0, tilt_azimuth_deg=35.0, roll_deg=7.0),
-               sand=Sand(n_grains=40000, line_width_over_a=0.03), degrade=Degradations(noise=1.0))
-    r = render(sc, seed=100)
+    r = _scene(0.0, 100, m=1, n=3)
     grey = cv2.imdecode(np.frombuffer(r.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
     rect = rectify(grey, r.rig, r.camera)
     assert rect and rect.method == "rim" and rect.details.get("sand_region_start"), rect.reason
