@@ -285,27 +285,37 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     # first (or the colour already in memory) says whether colour holds more contrast than grey,
     # and only then the full colour decode and a second segmentation.
     has_path = isinstance(photo, (str, os.PathLike))
-    no_sand = not st.sand and getattr(st.sand, "wants_color", False)
-    weak = bool(st.sand) and st.sand.details.get("contrast", float("inf")) < COLOUR_CHECK_CONTRAST
-    if (no_sand or weak) and (has_path or st.photo.is_color):
+    can_colour = has_path or st.photo.is_color
+
+    def colour_sand(force=False):
+        """The gain test on a reduced colour copy and, when it passes (or ``force``), the colour
+        top view segmented: (sand, top view image), or (None, None). Keep the colour sand only
+        when :func:`colour_wins`."""
         from .segment import COLOUR_GAIN_MIN
 
         gain = _colour_gain(photo if has_path else st.photo.image, st.top)
         tm["colour_gain"] = None if gain is None else round(gain, 3)
-        if no_sand or (gain is not None and gain >= COLOUR_GAIN_MIN):
-            colour = colour_photo()
-            top_c = top_view(colour.image, rect, radius_px=top_radius_px).image
-            sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
-            # Keep what sets the sand off better: segment's own contrast (sand side over its
-            # mirror side), whatever the colours are called. Colour must win clearly: its
-            # axis was picked on this photo as the most one-sided of all, grey's was not.
-            c_grey = st.sand.details.get("contrast", 0.0) if st.sand else 0.0
-            c_col = sand_c.details.get("contrast", 0.0)
-            tm["grey_contrast"] = round(float(c_grey), 3)
-            tm["colour_contrast"] = round(float(c_col), 3)
-            if (sand_c and c_col > COLOUR_WIN_RATIO * c_grey) or not st.sand:
-                st.sand, seg_image = sand_c, top_c
-                tm["colour"] = True
+        if not (force or (gain is not None and gain >= COLOUR_GAIN_MIN)):
+            return None, None
+        top_c = top_view(colour_photo().image, rect, radius_px=top_radius_px).image
+        return segment(top_c, st.top.center_px, st.top.radius_px), top_c
+
+    def colour_wins(sand_c):
+        """Whether colour sets the sand off better than grey: segment's own contrast (sand side
+        over its mirror side), whatever the colours are called. Colour must win clearly: its
+        axis was picked on this photo as the most one-sided of all, grey's was not."""
+        c_grey = float(st.sand.details.get("contrast", 0.0)) if st.sand else 0.0
+        c_col = float(sand_c.details.get("contrast", 0.0))
+        tm["grey_contrast"], tm["colour_contrast"] = round(c_grey, 3), round(c_col, 3)
+        return bool(sand_c) and c_col > COLOUR_WIN_RATIO * c_grey
+
+    no_sand = not st.sand and getattr(st.sand, "wants_color", False)
+    weak = bool(st.sand) and st.sand.details.get("contrast", float("inf")) < COLOUR_CHECK_CONTRAST
+    if (no_sand or weak) and can_colour:
+        sand_c, top_c = colour_sand(force=no_sand)
+        if sand_c is not None and (colour_wins(sand_c) or not st.sand):
+            st.sand, seg_image = sand_c, top_c
+            tm["colour"] = True
     lap("segment", t0)
     res.particles = getattr(st.sand, "particles", None)
     res.details["segment"] = {"coverage": _round(getattr(st.sand, "coverage", None), 4)}
@@ -313,19 +323,22 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         return finish(getattr(st.sand, "status", None) or R.STATUS_NO_PATTERN,
                       getattr(st.sand, "reason", None) or "no sand pattern was found on the plate")
 
-    def read_both_ways(sand, image):
+    def read_both_ways(sand, image, timed=True):
         """The segmentation's reading, and the other polarity's when that is unsure: (kept
-        reading, whether the other won, details["polarity"] or None)."""
+        reading, whether the other won, details["polarity"] or None). ``timed``: record the
+        geometry / identify / polarity_check timings (the colour retry has its own)."""
         t0 = time.perf_counter()
         first = _read(sand, st.top, st.ring, models, identify_kw)
-        lap("geometry", t0)       # geometry + identify of the segmentation's own reading
-        tm["identify"] = first.identify_ms
-        tm["geometry"] = round(tm["geometry"] - first.identify_ms, 2)
+        if timed:
+            lap("geometry", t0)       # geometry + identify of the segmentation's own reading
+            tm["identify"] = first.identify_ms
+            tm["geometry"] = round(tm["geometry"] - first.identify_ms, 2)
         if not (polarity_check == "always" or (polarity_check == "auto" and polarity_unsure(sand, first))):
             return first, False, None
         t0 = time.perf_counter()
         other = _read(_other_sand(sand, image, st.top), st.top, st.ring, models, identify_kw)
-        lap("polarity_check", t0)
+        if timed:
+            lap("polarity_check", t0)
         keep = better_reading(first, other)
         return keep, keep is other, {"segment": sand.particles, "kept": keep.sand.particles,
                                      "readings": [r.summary() for r in (first, other)]}
@@ -333,33 +346,19 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     reading, switched, pol = read_both_ways(st.sand, seg_image)
     # Coloured sand that grey showed with good contrast (a highlight or texture, not the sand,
     # made it) but whose reading gave no mode, or only a doubtful one: colour is looked at now,
-    # after the fact, so only photos that failed in grey pay for it.
-    if not tm.get("colour") and "colour_gain" not in tm and (has_path or st.photo.is_color) \
+    # after the fact, so only photos that failed in grey pay for it. Colour must win as above,
+    # and then give a clean mode that explains its own evidence better than grey's reading did.
+    if "colour_gain" not in tm and can_colour \
             and (not _clean(reading) or reading.identification.confidence < COLOUR_RETRY_BELOW):
-        from .segment import COLOUR_GAIN_MIN
-
         t0 = time.perf_counter()
-        gain = _colour_gain(photo if has_path else st.photo.image, st.top)
-        tm["colour_gain"] = None if gain is None else round(gain, 3)
-        sand_c = None
-        if gain is not None and gain >= COLOUR_GAIN_MIN:
-            top_c = top_view(colour_photo().image, rect, radius_px=top_radius_px).image
-            sand_c = segment(top_c, st.top.center_px, st.top.radius_px)
-        lap("colour_retry", t0)
+        sand_c, top_c = colour_sand()
         if sand_c:
-            t_keep = dict(tm)
-            r_c, sw_c, pol_c = read_both_ways(sand_c, top_c)
-            tm.update({k: v for k, v in t_keep.items() if k in ("geometry", "identify", "polarity_check")})
-            tm["colour_retry"] = round((time.perf_counter() - t0) * 1e3, 2)
-            c_grey = float(st.sand.details.get("contrast", 0.0))
-            c_col = float(sand_c.details.get("contrast", 0.0))
-            tm["grey_contrast"], tm["colour_contrast"] = round(c_grey, 3), round(c_col, 3)
-            # as above, colour must set the sand off clearly better than grey did, and then give
-            # a clean mode that explains its own evidence better than grey's reading did
-            if c_col > COLOUR_WIN_RATIO * c_grey and _clean(r_c) \
+            r_c, sw_c, pol_c = read_both_ways(sand_c, top_c, timed=False)
+            if colour_wins(sand_c) and _clean(r_c) \
                     and (not _clean(reading) or r_c.pattern_score > reading.pattern_score):
                 reading, switched, pol, seg_image = r_c, sw_c, pol_c, top_c
                 tm["colour"] = True     # (after the fact: "colour_retry" holds its cost)
+        lap("colour_retry", t0)
     if pol is not None:
         res.details["polarity"] = pol
     st.sand, st.geometry, st.pattern = reading.sand, reading.geometry, reading.pattern
