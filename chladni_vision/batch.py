@@ -601,8 +601,11 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
             last_rebuild[0] = time.monotonic()
 
         def commit(row: dict) -> None:
-            journal.append(row)
-            rows[row["file"]] = row
+            # Ctrl-C between the journal line and the in-memory row would leave the journal
+            # one row ahead of the CSV: the pair is written as one step.
+            with _sigint_deferred():
+                journal.append(row)
+                rows[row["file"]] = row
             notify(len(rows), total, row)
             if time.monotonic() - last_rebuild[0] > REBUILD_SECONDS:
                 rebuild()
@@ -652,6 +655,26 @@ def _still_valid(prev: dict, photo: Path, rig, camera, overlay, sha_of) -> bool:
     if overlay is not None and _wants_overlay(prev.get("status", "")) and not os.path.isfile(overlay):
         return False
     return sha_of(photo) == b["sha1"]
+
+
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold a Ctrl-C (KeyboardInterrupt) until the block has finished, then raise it."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield  # Ctrl-C is ignored or handled by the caller: nothing to hold
+        return
+    caught = []
+    signal.signal(signal.SIGINT, lambda *a: caught.append(a))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _run_pool(tasks: list[_Task], n_workers: int, commit) -> None:

@@ -433,3 +433,19 @@ def test_a_folder_that_cannot_be_listed_is_a_row(folder, tmp_path, monkeypatch):
     assert row["status"] == "unreadable" and "cannot list this folder (Permission denied)" in row["error"]
     assert s.total == 6 and s.analysed == 5 and s.exit_code == EXIT_SOME_FAILED
     assert [r["file"] for r in read_csv(tmp_path / "r.csv")] == sorted(by)
+
+
+def test_ctrl_c_inside_a_commit_is_held_until_the_row_is_complete():
+    # The race behind a journal one row ahead of the CSV: Ctrl-C between the two writes.
+    from chladni_vision.batch import _sigint_deferred
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        pytest.skip("Ctrl-C is not Python's default handler in this process")
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with _sigint_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append("second write")
+    assert done == ["second write"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
