@@ -67,6 +67,11 @@ SUITES = {
     "fresh": [("bench_easy", {"seed": 972, "count": 40}), ("bench_hard", {"seed": 973, "count": 40}),
               ("bench_rim", {"seed": 974, "count": 40}), ("bench_bolted", {"seed": 975, "count": 40}),
               ("bench_superpos", {"seed": 976, "count": 16})],
+    # A larger development set (seeds 982-986, 60 per group): tune here on many photos at once,
+    # so a rule must help a group, not one photo; confirm on heldout and fresh.
+    "dev": [("bench_easy", {"seed": 982, "count": 60}), ("bench_hard", {"seed": 983, "count": 60}),
+            ("bench_rim", {"seed": 984, "count": 60}), ("bench_bolted", {"seed": 985, "count": 60}),
+            ("bench_superpos", {"seed": 986, "count": 24})],
     "tiny": [(r, {"limit": 1, "image_size": [640, 480]}) for r in
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
@@ -96,6 +101,10 @@ def load_suite(args) -> list[dict]:
         items = [(p, {}) for p in args.recipe]
     else:
         items = SUITES[args.suite]
+        if args.group:
+            items = [it for it in items if Path(str(it[0])).stem.removeprefix("bench_") in args.group]
+            if not items:
+                raise SystemExit(f"--group: none of {args.group} in the {args.suite} suite")
     recs = []
     for name, over in items:
         path = Path(name) if str(name).endswith(".toml") else SYNTH / f"{name}.toml"
@@ -836,6 +845,8 @@ def main(argv=None) -> int:
                       help="the quick suite's groups with other seeds (~180 photos): confirm what quick tuned")
     size.add_argument("--fresh", dest="suite", action="store_const", const="fresh",
                       help="the same groups with seeds never tuned on (~180 photos): a final check")
+    size.add_argument("--dev", dest="suite", action="store_const", const="dev",
+                      help="a larger development set (~260 photos, seeds 982-986): tune here")
     size.add_argument("--tiny", dest="suite", action="store_const", const="tiny",
                       help="4 small photos: a smoke test of the benchmark itself")
     size.add_argument("--recipe", action="append", metavar="TOML", help="instead: these recipe files")
@@ -843,6 +854,8 @@ def main(argv=None) -> int:
     ap.add_argument("--data", type=Path, help="keep the renders here and reuse them next time "
                                               "(default: a temporary folder, removed at the end)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default 2)")
+    ap.add_argument("--group", action="append", metavar="NAME",
+                    help="only this group of the suite (easy, hard, rim, bolted, superpos, grid); repeatable")
     ap.add_argument("--limit", type=int, help="at most N photos per recipe")
     ap.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="override every recipe's image size")
     ap.add_argument("--no-camera", action="store_true", help="analyse without the camera files")
