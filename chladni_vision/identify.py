@@ -113,6 +113,19 @@ TWO_MODE_GAIN = 0.07
 MISSED_FACTOR, EXTRA_FACTOR = 0.75, 0.8
 MISSED_RANGE_OVER_A = (0.12, 0.955)
 
+#: Heavy sand's nodal circles are measured to ~0.001 a (median over right answers), and the
+#: best mode's radii fit them to an RMS of <= 0.004 a in 90 % of right answers (dev, quick and
+#: held-out renders, 359 heavy-sand answers; 99 %: 0.0105 a); a larger misfit says the circles
+#: are another mode's, or the plate's scale was misread (a rim-only rectification that took a
+#: clamp ring for the rim: every radius 9 % small and a free membrane's (m, n + 1) fits with
+#: its outer circle 0.03 a off). The misfit counted is the RMS residual beyond the matched
+#: circles' own reported scatter (in quadrature; geometry's scatter is ~0.005 a on renders, so
+#: a photo whose circles are visibly ragged is not doubted for fitting only as well as they
+#: allow): confidence x 1 - (1 - RESIDUAL_FLOOR) clip((excess - LO) / SPAN, 0, 1). Powder
+#: readings are left alone: their nodal lines are the midlines between wide mounds, and right
+#: answers' residuals reach 0.02 a.
+RESIDUAL_LO_OVER_A, RESIDUAL_SPAN_OVER_A, RESIDUAL_FLOOR = 0.004, 0.008, 0.3
+
 #: Width (plate radii) of the band in which geometry reports rim-band ridges.
 RIM_BAND_WIDTH = 0.03
 
@@ -657,6 +670,14 @@ def contrast_factor(contrast) -> float:
     return min(1.0, max(CONTRAST_FLOOR, (c - CONTRAST_NO_SAND) / (CONTRAST_CLEAR - CONTRAST_NO_SAND)))
 
 
+def residual_factor(rms_over_a: float) -> float:
+    """Confidence factor in [RESIDUAL_FLOOR, 1] for the RMS misfit (over a, beyond the circles'
+    own scatter) of a heavy-sand reading's matched radii to the best mode's (see
+    RESIDUAL_LO_OVER_A)."""
+    x = (float(rms_over_a) - RESIDUAL_LO_OVER_A) / RESIDUAL_SPAN_OVER_A
+    return 1.0 - (1.0 - RESIDUAL_FLOOR) * min(1.0, max(0.0, x))
+
+
 def other_order_lead(annulus_m_scores, m: int) -> float | None:
     """How much better than m another angular order fits the sand, in the second-best annulus.
 
@@ -826,6 +847,11 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         # Circles seen over a small part of their circumference are weaker evidence of the mode.
         cov = float(np.mean([meas.coverage[j] for j, _ in matched]))
         fit *= 0.6 + 0.4 * min(1.0, max(0.0, (cov - 0.3) / 0.5))
+        if meas.particles in (None, "nodes"):
+            # the misfit beyond the circles' own reported scatter (the band ridges' 0.01 a)
+            std = np.array([meas.radii_std_over_a[j] for j, _ in matched])
+            excess = math.sqrt(max(0.0, float(np.mean(np.square(res)) - np.mean(np.square(std)))))
+            fit *= residual_factor(excess)
     # Cues that disagree: the image does not look like the mode (pattern check), or the
     # diameters said another m and the radii overrode them.
     if pattern_score is not None:

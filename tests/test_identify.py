@@ -9,7 +9,7 @@ import pytest
 
 from chladni_vision import physics
 from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
-                                     contrast_factor, identify, other_order_lead)
+                                     contrast_factor, identify, other_order_lead, residual_factor)
 
 SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
 
@@ -52,7 +52,10 @@ CASES = [(model, m, n) for model, modes in {
 @pytest.mark.parametrize("model,m,n", CASES)
 def test_right_mode_with_high_confidence(model, m, n):
     rng = np.random.default_rng(zlib.crc32(f"{model}{m}{n}".encode()))
-    mode, meas = _measure(model, m, n, rng)
+    # Radius noise as measured on renders (heavy sand: median error 0.001 a, RMS misfit of right
+    # answers <= 0.004 a in 90 %): at SIGMA a 3-sigma draw is 0.012 a off, which is a misfit
+    # (test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident).
+    mode, meas = _measure(model, m, n, rng, sigma=SIGMA / 2)
     idf = identify(meas)
     assert idf, idf.reason
     assert (idf.m, idf.n) == (m, n)
@@ -609,3 +612,36 @@ def test_pipeline_confidence_carries_the_segmentation_contrast(monkeypatch):
     weak = run_stages(photo, sc.rig).result
     assert (weak.status, weak.m, weak.n) == ("ok", st.result.m, st.result.n)
     assert weak.confidence == pytest.approx(0.5 * st.identification.confidence, abs=1e-4)
+
+
+@pytest.mark.parametrize("rms,factor", [(0.0, 1.0), (0.004, 1.0), (0.008, 0.65), (0.012, 0.3), (0.05, 0.3)])
+def test_residual_factor_falls_with_the_radii_misfit(rms, factor):
+    assert residual_factor(rms) == pytest.approx(factor, abs=1e-9)
+
+
+def test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident():
+    """dev rim0008: a rim-only rectification took something 10 % outside the rim for it, so a
+    clamped membrane's (6, 3) circles come out 0.907 x their radii and the true rim's sand as a
+    rim-band ridge at 0.94 a. The free membrane's (6, 4) has the same inner radius ratios and
+    an outer circle at 0.912 a: every radius fits within 3 sigma, but 0.016 a RMS off, far
+    beyond heavy sand's ~0.001 a. The label stays (the posterior ranks it first), the
+    confidence says it fits badly; a powder reading (imprecise midlines) keeps it."""
+    scores = {k: 0.1 for k in range(13)}
+    scores.update({0: 0.0, 3: 0.55, 6: 0.8, 12: 0.42})
+
+    def meas(radii, *, band=(0.940,), rim=0.86, particles="nodes"):
+        return Measurement(m_scores=scores, radii_over_a=radii, radii_std_over_a=np.full(len(radii), 0.0035),
+                           rim_is_nodal=rim, rim_band_over_a=list(band), clamp_ring=0.19, centre_blob=False,
+                           particles=particles)
+
+    misread = 0.907 * np.array(physics.get_mode("clamped-membrane", 6, 3).circle_radii_over_a)
+    idf = identify(meas(misread))
+    assert (idf.status, idf.model, idf.m, idf.n) == ("ok", "free-membrane", 6, 4)
+    assert idf.residual_over_a == pytest.approx(0.0163, abs=0.001)
+    assert idf.label_posterior > 0.95 and idf.confidence < 0.35
+    powder = identify(meas(misread, particles="antinodes"))
+    assert (powder.model, powder.m, powder.n) == ("free-membrane", 6, 4) and powder.confidence > 0.9
+    # the same mode measured where it is: full confidence
+    ok = identify(meas(np.array(physics.get_mode("free-membrane", 6, 4).circle_radii_over_a), band=(), rim=0.1))
+    assert (ok.model, ok.m, ok.n) == ("free-membrane", 6, 4) and ok.residual_over_a < 0.001
+    assert ok.confidence > 0.9
