@@ -670,6 +670,24 @@ def contrast_factor(contrast) -> float:
     return min(1.0, max(CONTRAST_FLOOR, (c - CONTRAST_NO_SAND) / (CONTRAST_CLEAR - CONTRAST_NO_SAND)))
 
 
+#: Circles that vouch for a mode on their own: at least VOUCH_MIN_CIRCLES predicted interior
+#: circles, every one matched by a measured circle within VOUCH_MAX_Z sigma, none missed, and
+#: the label's posterior at least VOUCH_MIN_POSTERIOR. Three nodal circles at one mode's radius
+#: ratios are hard to meet by chance (heavy sand read as powder puts its "circles" midway
+#: between the true lines), so a powder reading that meets it is not overruled by an impure
+#: angular profile (a lumpy powder's mounds break up along the circles): dev easy0048, a simply
+#: supported (6, 3) with all three circles within 0.02 a, was not_a_single_mode. On dev, quick
+#: and held-out, the other powder readings with purity < 0.2 (all wrong) miss a circle, fit
+#: worse than 1.5 sigma, or have a posterior below 0.7.
+VOUCH_MIN_CIRCLES, VOUCH_MAX_Z, VOUCH_MIN_POSTERIOR = 3, 1.5, 0.7
+
+
+def radii_vouch(n_predicted: int, n_matched: int, missed, z_scores, label_posterior: float) -> bool:
+    """Whether the measured circles alone vouch for the mode (see VOUCH_MIN_CIRCLES)."""
+    return (n_predicted >= VOUCH_MIN_CIRCLES and n_matched >= n_predicted and not missed
+            and bool(z_scores) and max(z_scores) <= VOUCH_MAX_Z and label_posterior >= VOUCH_MIN_POSTERIOR)
+
+
 def residual_factor(rms_over_a: float) -> float:
     """Confidence factor in [RESIDUAL_FLOOR, 1] for the RMS misfit (over a, beyond the circles'
     own scatter) of a heavy-sand reading's matched radii to the best mode's (see
@@ -922,9 +940,12 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # Powder mounds are broad and smooth, so the valleys between them give a clean angular
     # profile; a powder reading whose angular power is mostly outside m's harmonics is no
     # mound pattern (on both cached sets all 12 such readings were wrong, 11 of them heavy sand
-    # read as powder), and not_a_single_mode lets the pipeline try the other polarity.
+    # read as powder), and not_a_single_mode lets the pipeline try the other polarity. Unless
+    # the radii vouch for the mode (radii_vouch): then the low purity only lowered the
+    # confidence, as for heavy sand.
     if (meas.particles == "antinodes" and meas.angular_purity is not None and best_m >= 1
-            and meas.angular_purity < min_angular_purity):
+            and meas.angular_purity < min_angular_purity
+            and not radii_vouch(len(pr), len(matched), missed, zs, p_label)):
         why.append(f"the powder's angular profile is not a single harmonic (purity {meas.angular_purity:.2f})")
     ell = meas.ellipticity[strong]
     if ell.size and ell.max() > max_ellipticity:

@@ -9,7 +9,8 @@ import pytest
 
 from chladni_vision import physics
 from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
-                                     contrast_factor, identify, other_order_lead, residual_factor)
+                                     contrast_factor, identify, other_order_lead, radii_vouch,
+                                     residual_factor)
 
 SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
 
@@ -171,6 +172,39 @@ def test_a_powder_reading_with_impure_angles_is_not_a_single_mode():
     assert identify(Measurement(**kw, angular_purity=0.5))
     idf = identify(Measurement(**kw, angular_purity=0.1))
     assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
+def test_three_circles_at_a_modes_radii_vouch_for_a_powder_reading_with_impure_angles():
+    """dev easy0048: lumpy powder on a simply supported (6, 3), its three nodal circles found
+    within 0.02 a of the mode's, but the mounds broken up along the circles (purity 0.14): the
+    circles alone name the mode, so the impure profile lowers the confidence (as for heavy
+    sand) instead of withholding the answer. One circle fewer, or one far off, and they do not."""
+    radii = np.array(physics.get_mode("simply-supported-plate", 6, 3).circle_radii_over_a)
+    scores = {k: 0.2 for k in range(13)}
+    scores.update({6: 0.35, 3: 0.21, 12: 0.06})
+
+    def powder(r, purity):
+        return identify(Measurement(m_scores=scores, radii_over_a=r, radii_std_over_a=np.full(len(r), 0.006),
+                                    coverage=np.full(len(r), 0.65), rim_is_nodal=0.9, clamp_ring=0.04,
+                                    particles="antinodes", angular_purity=purity))
+
+    near = radii + np.array([-0.004, 0.001, -0.004])
+    clean, lumpy = powder(near, 0.5), powder(near, 0.14)
+    assert (clean.status, clean.m, clean.n) == ("ok", 6, 3)
+    assert (lumpy.status, lumpy.model, lumpy.m, lumpy.n) == ("ok", "simply-supported-plate", 6, 3)
+    assert lumpy.confidence == pytest.approx((0.5 + 0.5 * 0.14 / 0.2) * clean.confidence, abs=1e-6)
+    for r in (near[1:], near + np.array([0.0, 0.0, 0.02])):
+        idf = powder(r, 0.14)
+        assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
+@pytest.mark.parametrize("k,matched,missed,zs,post,ok", [(3, 3, [], [0.5, 1.0, 1.4], 0.8, True),
+                                                          (2, 2, [], [0.5, 1.0], 0.8, False),
+                                                          (3, 2, [2], [0.5, 1.0], 0.8, False),
+                                                          (3, 3, [], [0.5, 1.6, 0.2], 0.8, False),
+                                                          (4, 4, [], [0.1, 0.1, 0.1, 0.1], 0.6, False)])
+def test_radii_vouch_needs_three_circles_all_close_and_a_sure_label(k, matched, missed, zs, post, ok):
+    assert radii_vouch(k, matched, missed, zs, post) is ok
 
 
 def test_sand_ringing_a_hub_counts_as_sand_at_the_held_centre():
