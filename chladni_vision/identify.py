@@ -116,9 +116,9 @@ MISSED_RANGE_OVER_A = (0.12, 0.955)
 #: Heavy sand's nodal circles are measured to ~0.001 a (median over right answers), and the
 #: best mode's radii fit them to an RMS of <= 0.004 a in 90 % of right answers (dev, quick and
 #: held-out renders, 359 heavy-sand answers; 99 %: 0.0105 a); a larger misfit says the circles
-#: are another mode's, or the plate's scale was misread (a rim-only rectification that took a
-#: clamp ring for the rim: every radius 9 % small and a free membrane's (m, n + 1) fits with
-#: its outer circle 0.03 a off). The misfit counted is the RMS residual beyond the matched
+#: are another mode's, or the plate's scale was misread (dev rim0008: a rim-only rectification
+#: put the rim 10 % outside the plate, every radius came out 9 % small and a free membrane's
+#: (m, n + 1) fits with its outer circle 0.03 a off). The misfit counted is the RMS residual beyond the matched
 #: circles' own reported scatter (in quadrature; geometry's scatter is ~0.005 a on renders, so
 #: a photo whose circles are visibly ragged is not doubted for fitting only as well as they
 #: allow): confidence x 1 - (1 - RESIDUAL_FLOOR) clip((excess - LO) / SPAN, 0, 1). Powder
@@ -866,7 +866,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         cov = float(np.mean([meas.coverage[j] for j, _ in matched]))
         fit *= 0.6 + 0.4 * min(1.0, max(0.0, (cov - 0.3) / 0.5))
         if meas.particles in (None, "nodes"):
-            # the misfit beyond the circles' own reported scatter (the band ridges' 0.01 a)
+            # the misfit beyond the circles' own reported scatter (rim-band ridges: 0.01 a)
             std = np.array([meas.radii_std_over_a[j] for j, _ in matched])
             excess = math.sqrt(max(0.0, float(np.mean(np.square(res)) - np.mean(np.square(std)))))
             fit *= residual_factor(excess)
