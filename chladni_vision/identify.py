@@ -113,6 +113,19 @@ TWO_MODE_GAIN = 0.07
 MISSED_FACTOR, EXTRA_FACTOR = 0.75, 0.8
 MISSED_RANGE_OVER_A = (0.12, 0.955)
 
+#: Heavy sand's nodal circles are measured to ~0.001 a (median over right answers), and the
+#: best mode's radii fit them to an RMS of <= 0.004 a in 90 % of right answers (dev, quick and
+#: held-out renders, 359 heavy-sand answers; 99 %: 0.0105 a); a larger misfit says the circles
+#: are another mode's, or the plate's scale was misread (dev rim0008: a rim-only rectification
+#: put the rim 10 % outside the plate, every radius came out 9 % small and a free membrane's
+#: (m, n + 1) fits with its outer circle 0.03 a off). The misfit counted is the RMS residual beyond the matched
+#: circles' own reported scatter (in quadrature; geometry's scatter is ~0.005 a on renders, so
+#: a photo whose circles are visibly ragged is not doubted for fitting only as well as they
+#: allow): confidence x 1 - (1 - RESIDUAL_FLOOR) clip((excess - LO) / SPAN, 0, 1). Powder
+#: readings are left alone: their nodal lines are the midlines between wide mounds, and right
+#: answers' residuals reach 0.02 a.
+RESIDUAL_LO_OVER_A, RESIDUAL_SPAN_OVER_A, RESIDUAL_FLOOR = 0.004, 0.008, 0.3
+
 #: Width (plate radii) of the band in which geometry reports rim-band ridges.
 RIM_BAND_WIDTH = 0.03
 
@@ -657,6 +670,32 @@ def contrast_factor(contrast) -> float:
     return min(1.0, max(CONTRAST_FLOOR, (c - CONTRAST_NO_SAND) / (CONTRAST_CLEAR - CONTRAST_NO_SAND)))
 
 
+#: Circles that vouch for a mode on their own: at least VOUCH_MIN_CIRCLES predicted interior
+#: circles, every one matched by a measured circle within VOUCH_MAX_Z sigma, none missed, and
+#: the label's posterior at least VOUCH_MIN_POSTERIOR. Three nodal circles at one mode's radius
+#: ratios are hard to meet by chance (heavy sand read as powder puts its "circles" midway
+#: between the true lines), so a powder reading that meets it is not overruled by an impure
+#: angular profile (a lumpy powder's mounds break up along the circles): dev easy0048, a simply
+#: supported (6, 3) with all three circles within 0.02 a, was not_a_single_mode. On dev, quick
+#: and held-out, the other powder readings with purity < 0.2 (all wrong) miss a circle, fit
+#: worse than 1.5 sigma, or have a posterior below 0.7.
+VOUCH_MIN_CIRCLES, VOUCH_MAX_Z, VOUCH_MIN_POSTERIOR = 3, 1.5, 0.7
+
+
+def radii_vouch(n_predicted: int, n_matched: int, missed, z_scores, label_posterior: float) -> bool:
+    """Whether the measured circles alone vouch for the mode (see VOUCH_MIN_CIRCLES)."""
+    return (n_predicted >= VOUCH_MIN_CIRCLES and n_matched >= n_predicted and not missed
+            and bool(z_scores) and max(z_scores) <= VOUCH_MAX_Z and label_posterior >= VOUCH_MIN_POSTERIOR)
+
+
+def residual_factor(rms_over_a: float) -> float:
+    """Confidence factor in [RESIDUAL_FLOOR, 1] for the RMS misfit (over a, beyond the circles'
+    own scatter) of a heavy-sand reading's matched radii to the best mode's (see
+    RESIDUAL_LO_OVER_A)."""
+    x = (float(rms_over_a) - RESIDUAL_LO_OVER_A) / RESIDUAL_SPAN_OVER_A
+    return 1.0 - (1.0 - RESIDUAL_FLOOR) * min(1.0, max(0.0, x))
+
+
 def other_order_lead(annulus_m_scores, m: int) -> float | None:
     """How much better than m another angular order fits the sand, in the second-best annulus.
 
@@ -826,6 +865,11 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         # Circles seen over a small part of their circumference are weaker evidence of the mode.
         cov = float(np.mean([meas.coverage[j] for j, _ in matched]))
         fit *= 0.6 + 0.4 * min(1.0, max(0.0, (cov - 0.3) / 0.5))
+        if meas.particles in (None, "nodes"):
+            # the misfit beyond the circles' own reported scatter (rim-band ridges: 0.01 a)
+            std = np.array([meas.radii_std_over_a[j] for j, _ in matched])
+            excess = math.sqrt(max(0.0, float(np.mean(np.square(res)) - np.mean(np.square(std)))))
+            fit *= residual_factor(excess)
     # Cues that disagree: the image does not look like the mode (pattern check), or the
     # diameters said another m and the radii overrode them.
     if pattern_score is not None:
@@ -896,9 +940,12 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # Powder mounds are broad and smooth, so the valleys between them give a clean angular
     # profile; a powder reading whose angular power is mostly outside m's harmonics is no
     # mound pattern (on both cached sets all 12 such readings were wrong, 11 of them heavy sand
-    # read as powder), and not_a_single_mode lets the pipeline try the other polarity.
+    # read as powder), and not_a_single_mode lets the pipeline try the other polarity. Unless
+    # the radii vouch for the mode (radii_vouch): then the low purity only lowered the
+    # confidence, as for heavy sand.
     if (meas.particles == "antinodes" and meas.angular_purity is not None and best_m >= 1
-            and meas.angular_purity < min_angular_purity):
+            and meas.angular_purity < min_angular_purity
+            and not radii_vouch(len(pr), len(matched), missed, zs, p_label)):
         why.append(f"the powder's angular profile is not a single harmonic (purity {meas.angular_purity:.2f})")
     ell = meas.ellipticity[strong]
     if ell.size and ell.max() > max_ellipticity:

@@ -9,7 +9,8 @@ import pytest
 
 from chladni_vision import physics
 from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
-                                     contrast_factor, identify, other_order_lead)
+                                     contrast_factor, identify, other_order_lead, radii_vouch,
+                                     residual_factor)
 
 SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
 
@@ -52,7 +53,10 @@ CASES = [(model, m, n) for model, modes in {
 @pytest.mark.parametrize("model,m,n", CASES)
 def test_right_mode_with_high_confidence(model, m, n):
     rng = np.random.default_rng(zlib.crc32(f"{model}{m}{n}".encode()))
-    mode, meas = _measure(model, m, n, rng)
+    # Radius noise as measured on renders (heavy sand: median error 0.001 a, RMS misfit of right
+    # answers <= 0.004 a in 90 %): at SIGMA a 3-sigma draw is 0.012 a off, which is a misfit
+    # (test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident).
+    mode, meas = _measure(model, m, n, rng, sigma=SIGMA / 2)
     idf = identify(meas)
     assert idf, idf.reason
     assert (idf.m, idf.n) == (m, n)
@@ -168,6 +172,39 @@ def test_a_powder_reading_with_impure_angles_is_not_a_single_mode():
     assert identify(Measurement(**kw, angular_purity=0.5))
     idf = identify(Measurement(**kw, angular_purity=0.1))
     assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
+def test_three_circles_at_a_modes_radii_vouch_for_a_powder_reading_with_impure_angles():
+    """dev easy0048: lumpy powder on a simply supported (6, 3), its three nodal circles found
+    within 0.02 a of the mode's, but the mounds broken up along the circles (purity 0.14): the
+    circles alone name the mode, so the impure profile lowers the confidence (as for heavy
+    sand) instead of withholding the answer. One circle fewer, or one far off, and they do not."""
+    radii = np.array(physics.get_mode("simply-supported-plate", 6, 3).circle_radii_over_a)
+    scores = {k: 0.2 for k in range(13)}
+    scores.update({6: 0.35, 3: 0.21, 12: 0.06})
+
+    def powder(r, purity):
+        return identify(Measurement(m_scores=scores, radii_over_a=r, radii_std_over_a=np.full(len(r), 0.006),
+                                    coverage=np.full(len(r), 0.65), rim_is_nodal=0.9, clamp_ring=0.04,
+                                    particles="antinodes", angular_purity=purity))
+
+    near = radii + np.array([-0.004, 0.001, -0.004])
+    clean, lumpy = powder(near, 0.5), powder(near, 0.14)
+    assert (clean.status, clean.m, clean.n) == ("ok", 6, 3)
+    assert (lumpy.status, lumpy.model, lumpy.m, lumpy.n) == ("ok", "simply-supported-plate", 6, 3)
+    assert lumpy.confidence == pytest.approx((0.5 + 0.5 * 0.14 / 0.2) * clean.confidence, abs=1e-6)
+    for r in (near[1:], near + np.array([0.0, 0.0, 0.02])):
+        idf = powder(r, 0.14)
+        assert idf.status == "not_a_single_mode" and "harmonic" in idf.reason
+
+
+@pytest.mark.parametrize("k,matched,missed,zs,post,ok", [(3, 3, [], [0.5, 1.0, 1.4], 0.8, True),
+                                                          (2, 2, [], [0.5, 1.0], 0.8, False),
+                                                          (3, 2, [2], [0.5, 1.0], 0.8, False),
+                                                          (3, 3, [], [0.5, 1.6, 0.2], 0.8, False),
+                                                          (4, 4, [], [0.1, 0.1, 0.1, 0.1], 0.6, False)])
+def test_radii_vouch_needs_three_circles_all_close_and_a_sure_label(k, matched, missed, zs, post, ok):
+    assert radii_vouch(k, matched, missed, zs, post) is ok
 
 
 def test_sand_ringing_a_hub_counts_as_sand_at_the_held_centre():
@@ -609,3 +646,36 @@ def test_pipeline_confidence_carries_the_segmentation_contrast(monkeypatch):
     weak = run_stages(photo, sc.rig).result
     assert (weak.status, weak.m, weak.n) == ("ok", st.result.m, st.result.n)
     assert weak.confidence == pytest.approx(0.5 * st.identification.confidence, abs=1e-4)
+
+
+@pytest.mark.parametrize("rms,factor", [(0.0, 1.0), (0.004, 1.0), (0.008, 0.65), (0.012, 0.3), (0.05, 0.3)])
+def test_residual_factor_falls_with_the_radii_misfit(rms, factor):
+    assert residual_factor(rms) == pytest.approx(factor, abs=1e-9)
+
+
+def test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident():
+    """dev rim0008: a rim-only rectification took something 10 % outside the rim for it, so a
+    clamped membrane's (6, 3) circles come out 0.907 x their radii and the true rim's sand as a
+    rim-band ridge at 0.94 a. The free membrane's (6, 4) has the same inner radius ratios and
+    an outer circle at 0.912 a: every radius fits within 3 sigma, but 0.016 a RMS off, far
+    beyond heavy sand's ~0.001 a. The label stays (the posterior ranks it first), the
+    confidence says it fits badly; a powder reading (imprecise midlines) keeps it."""
+    scores = {k: 0.1 for k in range(13)}
+    scores.update({0: 0.0, 3: 0.55, 6: 0.8, 12: 0.42})
+
+    def meas(radii, *, band=(0.940,), rim=0.86, particles="nodes"):
+        return Measurement(m_scores=scores, radii_over_a=radii, radii_std_over_a=np.full(len(radii), 0.0035),
+                           rim_is_nodal=rim, rim_band_over_a=list(band), clamp_ring=0.19, centre_blob=False,
+                           particles=particles)
+
+    misread = 0.907 * np.array(physics.get_mode("clamped-membrane", 6, 3).circle_radii_over_a)
+    idf = identify(meas(misread))
+    assert (idf.status, idf.model, idf.m, idf.n) == ("ok", "free-membrane", 6, 4)
+    assert idf.residual_over_a == pytest.approx(0.0163, abs=0.001)
+    assert idf.label_posterior > 0.95 and idf.confidence < 0.35
+    powder = identify(meas(misread, particles="antinodes"))
+    assert (powder.model, powder.m, powder.n) == ("free-membrane", 6, 4) and powder.confidence > 0.9
+    # the same mode measured where it is: full confidence
+    ok = identify(meas(np.array(physics.get_mode("free-membrane", 6, 4).circle_radii_over_a), band=(), rim=0.1))
+    assert (ok.model, ok.m, ok.n) == ("free-membrane", 6, 4) and ok.residual_over_a < 0.001
+    assert ok.confidence > 0.9
