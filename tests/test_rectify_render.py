@@ -291,6 +291,27 @@ def test_rim_is_the_plates_edge_not_its_shadows(plate, hard, light_deg):
     assert c_err < 1.0 and abs(r_err) < 0.5
 
 
+def test_plate_inside_its_hard_shadows_outline():
+    """One low lamp: the plate's shadow is a copy of its outline moved away from the lamp, as
+    crisp as the plate's edge, so the outermost border is plate + shadow (a union, not an
+    ellipse) and the plate's own edge, green paint on a grey bench (alike in grey), is no region
+    border of its own. The plate is the ellipse on the outline's lit side and on the weaker
+    step inside the crescent, whose far edge is that ellipse moved (and scaled a few %)."""
+    cam = synthetic.default_camera((800, 600))
+    sc = synthetic.Scene(model="simply-supported-plate", m=4, n=1, camera=cam, rig=None,
+                         pose=synthetic.Pose(tilt_deg=25, tilt_azimuth_deg=140, roll_deg=7),
+                         look=synthetic.Look(plate="green-paint", table="grey-bench", clutter=0),
+                         degrade=synthetic.Degradations(hard_light=0.75, light_angle_deg=250.0))
+    r = synthetic.render(sc, seed=1)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and rect.details["shadow"] == "hard crescent"
+    shift = np.hypot(*rect.details["crescent_shadow"]["shift_px"])
+    assert shift > 10.0                                                     # px: a real crescent
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.5      # px (86 before)
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.005   # (+9 % before)
+
+
 @pytest.mark.parametrize("tilt,seed,frontal", [(2.0, 3, False), (0.0, 4, True)])
 def test_near_frontal_tilt_is_kept_when_the_rim_resolves_it(tilt, seed, frontal):
     """A 2 deg tilt flattens a 340 px rim by 0.2 px: above the edge's assumed 0.25 px systematic

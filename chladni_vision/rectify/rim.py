@@ -719,6 +719,135 @@ def _inside_hard_shadow(img, small, e, sx, borders):
     return None
 
 
+def _fit_ellipse(q):
+    """Fitzgibbon's direct ellipse fit (conditioned), as (xc, yc, a, b, theta_deg) or None."""
+    C = fit_conic(q)
+    return None if C is None else ellipse_from_conic(C)
+
+
+def _shadow_shift(P, q, tol):
+    """The shift v that best moves ellipse P onto points q (least squares, soft L1), and the
+    fraction of q within tol of P + v."""
+    from scipy.optimize import least_squares
+
+    def res(v):
+        return ellipse_distance((P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4]), q)
+
+    d0 = ellipse_distance(P, q)
+    v0 = np.median((q - np.array(P[:2])) / np.maximum(np.hypot(*(q - np.array(P[:2])).T), 1e-9)[:, None]
+                   * d0[:, None], axis=0)
+    r = least_squares(res, [v0[0], v0[1], 1.0], loss="soft_l1", f_scale=tol, max_nfev=60,
+                      bounds=([-np.inf, -np.inf, 0.97], [np.inf, np.inf, 1.12]))
+    return r.x, float(np.mean(np.abs(res(r.x)) < tol))
+
+
+def _crescent_plate(img, e, fit_e, n=180):
+    """The plate's border inside a border e that is the outline of the plate AND its shadow:
+    ((ellipse, fit, sustained, tau), shadow shift (2,) px) or None.
+
+    A lamp casts the plate's shadow as a copy of its outline moved away from the lamp, so e
+    follows the plate on the lit side and the shadow's far edge on the other, where the plate's
+    own edge (plate against shadow) is a weaker step inside e. No single edge rule reads it: the
+    outermost step is the shadow's, the strongest may be sand. Every gradient peak along 180
+    radial lines (1.03 -> 0.8 of e) is a candidate point; ellipses are started from contiguous
+    arcs of e's outermost points (the lit side, 35-65 % of the angles) and grown over the peak
+    nearest them on each line. A hypothesis P is the plate with its shadow when e's outermost
+    points lie on P (>= 20 % of the lines: the lit side), none inside it (a shadow lies outside
+    the plate), and those outside it (>= 10 %) lie on a SHIFTED COPY of P (>= 70 % of them, the
+    shift >= 2 px): an object beside the plate, a sheet's edge or a clamp ring's band (a scaled,
+    concentric copy) do not. The one on most lines wins if it explains more of them than e's own
+    border fit ``fit_e`` by _MIN_CRESCENT_GAIN and its crescent is darker than the table."""
+    h, w = img.shape
+    s, prof, L, pts = _radial_profiles(img, e, 0.8, n, 0.5, s_hi=1.03)
+    c = np.array(e[:2])
+    P_out = c + 1.03 * (pts - c)
+    vis = (P_out[:, 0] >= 0) & (P_out[:, 0] <= w - 1) & (P_out[:, 1] >= 0) & (P_out[:, 1] <= h - 1)
+    if vis.sum() < 0.6 * n:
+        return None
+    ga = np.abs(np.gradient(prof, axis=1))
+    thr = np.maximum(0.25 * ga.max(axis=1), 1.5)
+    g0, g1, g2 = ga[:, :-2], ga[:, 1:-1], ga[:, 2:]
+    pk = np.zeros_like(ga, bool)
+    pk[:, 1:-1] = (g1 >= g0) & (g1 > g2) & (g1 > thr[:, None])
+    pk &= vis[:, None]
+    if not pk.any():
+        return None
+    ii, jj = np.nonzero(pk)
+    Q = c + s[jj, None] * (pts[ii] - c)                 # all peaks, line index ii
+    has = pk.any(axis=1)
+    j_out = np.argmax(pk, axis=1)                       # rows run from outside inward
+    O = (c + s[j_out, None] * (pts - c))[has]           # outermost peak per line
+    io = np.flatnonzero(has)
+    b_tol = max(1.5, 0.01 * e[3])
+    best, seen = None, []
+    for width in (0.35, 0.5, 0.65):
+        k = int(width * n)
+        for start in range(0, n, n // 12):
+            sel = np.isin(io, (start + np.arange(k)) % n)
+            if sel.sum() < 20:
+                continue
+            P = _fit_ellipse(O[sel])
+            for tol in (0.05 * e[3], 0.025 * e[3], 3.0, 1.5):
+                if P is None or not _credible_shape(P, img.shape) or P[3] >= e[3]:
+                    P = None
+                    break
+                d = np.abs(ellipse_distance(P, Q))
+                # The peak nearest P on each line, where within tol.
+                order = np.lexsort((d, ii))
+                first = order[np.r_[True, np.diff(ii[order]) != 0]]
+                first = first[d[first] < tol]
+                if len(first) < 20:
+                    P = None
+                    break
+                P = _fit_ellipse(Q[first])
+            if P is None or any(_same(P, o, 0.005) for o in seen):
+                continue
+            seen.append(P)
+            do = ellipse_distance(P, O)
+            off = do > 2 * b_tol
+            if np.mean(np.abs(do) <= b_tol) < 0.2 or np.mean(do < -2 * b_tol) > 0.05 or off.sum() < 0.1 * n:
+                continue
+            d = np.abs(ellipse_distance(P, Q))
+            fit = float(np.unique(ii[d < 1.5]).size / vis.sum())
+            if fit < fit_e + _MIN_CRESCENT_GAIN or (best is not None and fit <= best[1]):
+                continue
+            v, on_copy = _shadow_shift(P, O[off], 2 * b_tol)
+            if (on_copy >= 0.7 and math.hypot(v[0], v[1]) >= 2 * b_tol
+                    and _crescent_is_shadow(img, P, v) >= _MIN_SHADOW_DARK):
+                best = (P, fit, v)
+    if best is None:
+        return None
+    st = _border_stats(img, best[0], n)
+    return None if st is None else ((best[0], best[1]) + st, best[2])
+
+
+#: How many more of the lines the plate inside a shadow's outline must explain than the outline.
+_MIN_CRESCENT_GAIN = 0.1
+#: Fraction of a shadow's crescent darker than the table beyond it (a shadow darkens the table).
+_MIN_SHADOW_DARK = 0.6
+
+
+def _crescent_is_shadow(img, P, v, n=180) -> float:
+    """Fraction of the crescent between plate P and its shadow (P moved by v[:2], scaled by
+    v[2]; where wider than 3 px) that is darker than the table just beyond the shadow."""
+    h, w = img.shape
+    pts, nrm, _ = _ellipse_points(P, n)
+    S = (P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4])
+    d = ellipse_distance(S, pts)              # < 0: P's point lies inside the shadow's outline
+    cres = d < -3.0
+    if cres.sum() < 10:
+        return 0.0
+    far = max(3.0, 0.04 * P[3])
+    q_in = pts[cres] - 0.5 * d[cres, None] * nrm[cres]
+    q_out = pts[cres] - (d[cres, None] - far) * nrm[cres]
+    ok = (q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1)
+    if ok.sum() < 10:
+        return 0.0
+    table, crescent = _sample(img, q_out[ok]), _sample(img, q_in[ok])
+    tau = max(8.0, 4.0 * 1.4826 * float(np.median(np.abs(np.diff(table)))))
+    return float(np.mean(table - crescent > tau))
+
+
 def e_fit_of(borders, e):
     """The fit of border e among ``borders`` (0 when it is not one of them)."""
     return max((b[1] for b in borders if b[0] is e or _same(b[0], e, 0.001)), default=0.0)
@@ -773,6 +902,7 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
     details = {"reduced_scale": float(sx)}
     concentric = []      # (ellipse in the reduced image, kind)
     mode, tau = "step", None
+    crescent_shadow = None   # the shadow's outline when the plate was found inside it (reduced px)
     if hint is not None:
         e0 = _scale_ellipse(tuple(float(v) for v in hint), 1.0 / sx)
         best = _grow(E, e0) or e0
@@ -859,6 +989,17 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             best = nb[0]
         else:
             hb = _inside_hard_shadow(E.img, small, best, sx, credible)
+            if hb is None and chosen[1] < 1.0 - _MIN_CRESCENT_GAIN - 0.1:
+                # The plate's edge inside its shadow's outline may be no region border of its
+                # own (too weak a step on the lit side to be proposed): search for it from e.
+                found = _crescent_plate(E.img, best, chosen[1])
+                if found is not None and _credible_border(found[0]):
+                    cb, v = found
+                    details["crescent_shadow"] = {"fit": cb[1], "shift_px": [float(x * sx) for x in v[:2]],
+                                                  "scale": float(v[2])}
+                    hb = cb
+                    P = cb[0]
+                    crescent_shadow = (P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4])
             if hb is not None:
                 details["shadow_outer_px"] = _scale_ellipse(best, sx)
                 details["shadow"] = "hard crescent"
@@ -906,7 +1047,9 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         concentric = [c for c in concentric if c[0][2] < 0.97 * best[2]]
     # ---- refine at full resolution along the normals
     e_full = _scale_ellipse(best, sx)
-    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau)
+    shadow_full = None if crescent_shadow is None or ring is not None or "soft band" == details.get("shadow") \
+        else _scale_ellipse(crescent_shadow, sx)
+    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau, shadow=shadow_full)
     if fit is None:
         return RimFit(False, "not circular: the rim's edge could not be followed at full resolution",
                       details=details)
@@ -975,7 +1118,7 @@ def _robust_ellipse(q, tol, rng, iters=80, trim_rounds=3):
     return e2, inl
 
 
-def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
+def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shadow=None):
     """Edge points along the normals of e at full resolution and a robust ellipse fit.
 
     mode "step": the gradient peak of the given polarity (0: either) in the search window.
@@ -983,6 +1126,9 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
     window; the edge is the first departure from it by more than ``tau`` going inward, located
     at the gradient peak of that step. Profiles are sampled from ``g`` directly (averaged over
     three parallel normals, smoothed along them), so no full-image filter is paid.
+    ``shadow``: the outline of the plate's shadow (a hard crescent); normals where its far edge
+    lies inside the search window outside e are left out (the outermost step there is the
+    shadow's, not the plate's).
     Returns (ellipse, points (N, 2), inliers (N,) bool, residual_px) or None.
     """
     import cv2
@@ -1037,6 +1183,9 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None):
     ok = inside & valid_mode & np.isfinite(g1)
     strong = ok & (g1 > 0.3 * np.median(g1[ok])) if ok.any() else ok
     valid = strong & (np.abs(off) < half - step)
+    if shadow is not None:
+        width = -ellipse_distance(shadow, pts)         # the crescent's width outside e
+        valid &= ~((width > 1.0) & (width < half + 2.0))
     q = (pts + off[:, None] * nrm)[valid]
     if len(q) < 20:
         return None
