@@ -437,6 +437,30 @@ def test_a_ring_ends_on_a_step_not_a_sand_line(kind, b_px):
         assert abs(found[0][2] - 225.0) < 1.5 and abs(found[0][3] - 0.9 * b_px) < 1.5   # px
 
 
+def test_a_ring_inside_an_outline_that_kept_a_sliver_of_shadow():
+    """Once a shadow was cut off the outline, what is left may keep a sliver of it where the
+    shadow is as grey as the clamp ring (dev rim0018: grey ring, soft shadow on white paper):
+    the outline is then 4-5 % off the ring's centre, and the ring's inner edge, a clean circle
+    the band ends on all round, must still be found (centre_frac 0.07 after a shadow, 0.03
+    otherwise: a band ending off-centre is sand or wear)."""
+    from chladni_vision.rectify.rim import _ring_inner
+
+    h = w = 600
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r = np.hypot(xx - 300, yy - 300)
+    outline = np.hypot(xx - 288, yy - 300) < 262               # ring + a 24 px sliver on the left
+    img = np.full((h, w), 200.0, np.float32)                   # white paper
+    img[outline] = 130.0                                       # the ring and its shadow, alike
+    img[r < 205] = 40.0                                        # the membrane
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    e_outline = (288.0, 300.0, 262.0, 262.0, 0.0)
+    assert _ring_inner(img, e_outline) is None                 # 4.6 % off: not concentric
+    found = _ring_inner(img, e_outline, centre_frac=0.07)
+    assert found is not None
+    e = found[0]
+    assert math.hypot(e[0] - 300.0, e[1] - 300.0) < 1.0 and abs(e[2] - 205.0) < 1.5 and abs(e[3] - 205.0) < 1.5
+
+
 def test_the_plate_not_the_cleanest_circle_on_the_table():
     """A lid on the table is a perfect circle; the plate's edge, broken by sand heaped across
     it on 40 % of its perimeter, fits only ~65 % of its angles. The plate (13x the lid's area)

@@ -312,6 +312,37 @@ def test_plate_inside_its_hard_shadows_outline():
     assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.005   # (+9 % before)
 
 
+#: dev rim0025's scene at half size: faint powder mounds of a (4, 0) mode on black steel, two
+#: glare streaks across the plate, a lamp; the photographer aimed 34 mm off the centre.
+_STREAK_SCENE = {
+    "model": "simply-supported-plate", "m": 4, "n": 0, "phi_deg": 193.283, "radius_mm": 200.0, "rig": None,
+    "camera": {"image_size": [900, 675], "camera_matrix": [[805.5, 0, 449.5], [0, 805.5, 337.0], [0, 0, 1]],
+               "dist_coeffs": [-0.0906, 0.0081, 0.0001, 0.0001, 0.0]},
+    "pose": {"tilt_deg": 16.3, "tilt_azimuth_deg": 78.483, "roll_deg": 21.869, "fill": 0.769,
+             "target_mm": [0.568, 34.344]},
+    "sand": {"particles": "antinodes", "n_grains": 31402, "line_width_over_a": 0.048, "width_variation": 0.569,
+             "raggedness": 0.551, "clump_fraction": 0.054, "stray_fraction": 0.106, "settling": 0.963,
+             "spill_fraction": 0.002, "grain_mm": 0.18, "grain_size_spread": 0.222, "colour": "beige",
+             "colour_spread": 0.181, "continuous": 0.796},
+    "look": {"plate": "black-steel", "table": "dark-cloth", "clutter": 6, "frame": "white-card", "wear": 0.0},
+    "degrade": {"defocus_px": 0.804, "motion_px": 1.244, "motion_angle_deg": 26.77, "lens_blur_px": 0.729,
+                "vignetting": 0.126, "light_gradient": 0.16, "light_angle_deg": 197.44, "glare": 0.221,
+                "streaks": 2, "exposure": 0.859, "noise": 3.107, "white_balance_error": 0.112, "sharpen": 0.176,
+                "jpeg_quality": 70, "hard_light": 0.534}}
+
+
+def test_pose_vote_is_not_swayed_by_glare_streaks():
+    """The pose's symmetry vote reads where the pattern is, not how bright its brightest parts
+    are: the high-passed top view is clipped at 2 robust sigma. Unclipped, a glare streak
+    (not point symmetric) outweighed the powder in one view (votes 0.117 / -0.345: undecided),
+    and the aim rule, 34 mm off, took the other pose (47 px)."""
+    r = synthetic.render(synthetic.scene_from_dict(_STREAK_SCENE), seed=6)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=200.0)
+    assert rect and rect.details["pose_choice"] == "point symmetry of the pattern"
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.0      # px (47 before)
+
+
 @pytest.mark.parametrize("tilt,seed,frontal", [(2.0, 3, False), (0.0, 4, True)])
 def test_near_frontal_tilt_is_kept_when_the_rim_resolves_it(tilt, seed, frontal):
     """A 2 deg tilt flattens a 340 px rim by 0.2 px: above the edge's assumed 0.25 px systematic

@@ -348,7 +348,7 @@ def _row_medians(prof, mask):
 _MIN_RING_INLIERS = 0.55
 
 
-def _ring_inner(img, outer, n=180):
+def _ring_inner(img, outer, n=180, centre_frac=0.03):
     """The inner edge of a clamp ring bounded by ``outer`` (reduced image), or None.
 
     Returns (inner ellipse, tau (grey levels), details) when the band inside ``outer`` is uniform
@@ -375,7 +375,8 @@ def _ring_inner(img, outer, n=180):
     if fit is None:
         return None
     e, inl = fit
-    if inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer) or not 0.6 <= e[2] / outer[2] <= 0.985:
+    if (inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer, centre_frac=centre_frac)
+            or not 0.6 <= e[2] / outer[2] <= 0.985):
         return None
     # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
     # on a plate, whose level on both sides is the plate's): a STEP, unlike the band both just
@@ -989,7 +990,9 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             best = nb[0]
         else:
             hb = _inside_hard_shadow(E.img, small, best, sx, credible)
-            if hb is None and chosen[1] < 1.0 - _MIN_CRESCENT_GAIN - 0.1:
+            # A hard shadow only (crisp: a soft outline is a penumbra or a halo, for the rules above
+            # and the soft band's; quick grid0062, brass in a grey halo, soft on 0.7 of it).
+            if hb is None and chosen[1] < 1.0 - _MIN_CRESCENT_GAIN - 0.1 and soft <= _MAX_SOFT:
                 # The plate's edge inside its shadow's outline may be no region border of its
                 # own (too weak a step on the lit side to be proposed): search for it from e.
                 found = _crescent_plate(E.img, best, chosen[1])
@@ -1011,7 +1014,9 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         concentric = [(b[0], "inner") for b in bounds
                       if b is not chosen and b[0][2] < 0.97 * best[2] and _concentric_with(b[0], best)]
     # The clamp-ring rule (membranes: the rim is the ring's inner edge).
-    ring = _ring_inner(E.img, best)
+    # Where a shadow was cut off the outline, what is left of it may keep a sliver of the shadow
+    # (a few % of the size off-centre): the ring's inner edge need only be roughly concentric.
+    ring = _ring_inner(E.img, best, centre_frac=0.07 if details.get("shadow") else 0.03)
     outer_small = None
     if ring is not None:
         rough = _band_roughness(g, _scale_ellipse(best, sx), _scale_ellipse(ring[0], sx))
@@ -1314,6 +1319,7 @@ def _pose_for(C, K, others, pp_rule=True):
 _SYM_R = 128
 _SYM_MIN_VOTE = 0.05
 _SYM_MAX_CONTRA = 0.02
+_SYM_CLIP = 2.0   # robust sigmas at which the high-passed top view is clipped
 
 
 def _symmetry_votes(rim: RimFit, cam, sols, size):
@@ -1360,6 +1366,14 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
         my = ((q[:, 1] + 0.5) / sy - 0.5).reshape(X.shape).astype(np.float32)
         T = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         hp = T - cv2.GaussianBlur(T, (0, 0), 0.08 * R)      # the lines, not the light's gradient
+        # Clipped at +-2 robust sigma: the vote counts WHERE the pattern is, not how bright its
+        # brightest parts are; a glare streak or highlight across the plate (not point
+        # symmetric) outweighed faint powder mounds (dev rim0025: votes 0.011 / -0.022, the
+        # aim rule 94 px off; clipped -0.032 / -0.045, 0.35 px).
+        hv = hp[win > 0.5]
+        med = float(np.median(hv))
+        sd = 1.4826 * float(np.median(np.abs(hv - med)))
+        hp = np.clip(hp, med - _SYM_CLIP * sd, med + _SYM_CLIP * sd)
         a = hp * win
         a -= (a.sum() / win.sum()) * win
         e = float((a * a).sum())
