@@ -914,7 +914,7 @@ def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
     the 15th over the 90th percentile of the density (angles smoothed over 15 deg), weighted by
     the ray's mean squared (a sand line is continuous along a diameter, mounds alternate with
     empty nodal circles); ``centre_ratio``, the density within 0.06 a of the centre over the
-    grid's mean.
+    grid's mean; and the angular spectrum of :func:`_angular_harmonics` (1 deg x 0.01 a).
     """
     import cv2
     from scipy.ndimage import uniform_filter1d
@@ -922,11 +922,12 @@ def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
     flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
     c = (float(center[0]), float(center[1]))
     P = cv2.warpPolar(np.ascontiguousarray(dens, np.float32), (100, 360), c, Rs, flags)
+    out_h = _angular_harmonics(P)
     P = P.reshape(72, 5, 50, 2).mean(axis=(1, 3))
     V = _polar_valid(plate, c, Rs) if valid is None else valid
     r = (np.arange(50) + 0.5) / 50
     cols = (r > 0.12) & (r < 0.94) & V.all(axis=0)
-    out = {"angular_fraction": 0.0, "ray_continuity": 1.0, "centre_ratio": 0.0}
+    out = {"angular_fraction": 0.0, "ray_continuity": 1.0, "centre_ratio": 0.0, **out_h}
     if cols.sum() < 10:
         return out
     Q = P[:, cols]
@@ -942,6 +943,63 @@ def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
     if centre.any():
         out["centre_ratio"] = float(P[:, :3][centre].mean() / max(Q.mean(), 1e-9))
     return out
+
+
+#: Annuli (r/a) whose angular power spectra _angular_harmonics sums (incoherently: a pattern a
+#: little off the top view's centre shifts its lines' phase from one annulus to the next).
+HARMONIC_BANDS_OVER_A = tuple((round(0.3 + 0.05 * i, 2), round(0.35 + 0.05 * i, 2)) for i in range(12))
+#: Smooth mounds (powder): the 2m-th angular harmonic holds at least this share of the angular
+#: power above the first harmonic ...
+MOUND_HARMONIC_SHARE = 0.3
+#: ... and its overtones (4m, 6m) at most this much of its power ...
+MOUND_OVERTONE_RATIO = 0.3
+#: ... at one angular phase at every radius (|sum of the annuli's k-th Fourier coefficients| over
+#: the sum of their moduli): a circular plate's mode is R(r) cos(m (theta - phi)), so its lines
+#: and mounds lie on the same rays in every annulus (benchmark powder photos 0.83-1.0), while
+#: lines that cross the annuli obliquely (a square plate's pattern: real photos 0.1-0.6) make
+#: the phase drift and can look smooth within each annulus.
+MOUND_HARMONIC_COHERENCE = 0.75
+
+
+def _angular_harmonics(P) -> dict:
+    """The angular spectrum of the density on a (360 angle x 100 radius) polar warp.
+
+    Both kinds of particles follow cos(m theta): 2m lines or 2m mounds round every annulus, so
+    the strongest harmonic k (``angular_harmonic``, 2..24) is 2m, even, for both. What differs
+    is the profile's shape: heavy-sand lines are narrow against their spacing, a comb whose
+    overtones 2k, 3k are about as strong as k (their angular width w / r rad, a few degrees); a
+    powder mound fills the gap between two lines and its density grows smoothly with |u| (about
+    |cos m theta|: overtones ~1/5 in amplitude, 1/25 in power). ``harmonic_share``: the power
+    at k over all the power from harmonic 2 on; ``overtone_ratio``: (P(2k) + P(3k)) / P(k);
+    ``harmonic_coherence``: how far the annuli agree on the phase of harmonic k (1: the same ray).
+    The annuli are thin (0.05 a) so that a line crossing one obliquely still spans few degrees.
+    """
+    n = P.shape[1]
+    F = np.fft.rfft(np.stack([P[:, int(a * n):int(b * n)].mean(axis=1)
+                              for a, b in HARMONIC_BANDS_OVER_A]), axis=1)
+    F[:, 0] = 0.0
+    sums = (np.abs(F) ** 2).sum(axis=0)
+    k = int(np.argmax(sums[2:25])) + 2
+    tot = float(sums[2:].sum())
+    if tot <= 0:
+        return {"angular_harmonic": 0, "harmonic_share": 0.0, "overtone_ratio": 1.0,
+                "harmonic_coherence": 0.0}
+    return {"angular_harmonic": k, "harmonic_share": float(sums[k] / tot),
+            "overtone_ratio": float((sums[2 * k] + sums[3 * k]) / max(sums[k], 1e-12)),
+            "harmonic_coherence": float(np.abs(F[:, k].sum()) / max(np.abs(F[:, k]).sum(), 1e-12))}
+
+
+def smooth_mounds(feats: dict) -> bool:
+    """Whether an angular pattern's profile is powder's smooth mounds (:func:`_angular_harmonics`):
+    an even k >= 4 (m >= 2: with m = 1 a lopsided light or an uneven ring also makes k = 2), a
+    share >= MOUND_HARMONIC_SHARE, overtones <= MOUND_OVERTONE_RATIO and one phase at every
+    radius (>= MOUND_HARMONIC_COHERENCE). Measured on the dev, quick and held-out renders (575
+    single modes): no heavy-sand photo passes (the nearest: overtones 0.45 or more), nor any of
+    the ten real square-plate photos; 38 of 83 powder photos do."""
+    k = feats.get("angular_harmonic", 0)
+    return bool(k >= 4 and k % 2 == 0 and feats.get("harmonic_share", 0.0) >= MOUND_HARMONIC_SHARE
+                and feats.get("overtone_ratio", 1.0) <= MOUND_OVERTONE_RATIO
+                and feats.get("harmonic_coherence", 0.0) >= MOUND_HARMONIC_COHERENCE)
 
 
 def _ring_duty(dens, plate, center, R, step: float = 0.005):
@@ -1192,14 +1250,20 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         #   heavy-sand circle is narrow against the spacing of its neighbours, a powder mound
         #   fills a large part of the gap between two nodal circles (m = 0 sand rings are
         #   never continuous along a ray, so the ray test cannot tell them from mounds).
+        # - round every annulus the 2m mounds make a smooth angular profile, 2m narrow lines a
+        #   comb with strong overtones (smooth_mounds): the mounds' own shape, which noise and
+        #   stray grains leave in the spectrum when they break up the mask (the shape test below
+        #   sees 50-150 grain-sized pieces there, so it is not asked).
+        mounds = feats["angular_fraction"] > 0.05 and smooth_mounds(feats)
         if feats["angular_fraction"] > 0.05:
             rc = feats["ray_continuity"]
             physics_says = (rc < 0.08 and feats["centre_ratio"] < 1.5) or rc < 0.06
         else:
             physics_says = feats["centre_ratio"] > 1.0
         # ... and the shape agrees: mounds are compact or wide, nodal lines thin.
-        particles = "antinodes" if physics_says and (compact > 0.2 or width_over_a > 0.055) \
+        particles = "antinodes" if mounds or (physics_says and (compact > 0.2 or width_over_a > 0.055)) \
             else "nodes"
+        details["smooth_mounds"] = mounds
         if particles == "antinodes":    # (only then can the rings overrule: ~2 ms spared)
             duty, n_rings = _ring_duty(dens, plate, (cxs, cys), Rs)
             details.update(ring_duty=duty, n_rings=n_rings)

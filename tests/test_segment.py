@@ -86,8 +86,9 @@ def test_coloured_sand_of_the_plate_brightness_needs_colour():
         "open: polarity is decided on the block background, which takes in the wide central "
         "powder mound of an m = 0 mode, so the centre test cannot see it"))),
     pytest.param("free-plate", 2, 1, marks=pytest.mark.xfail(strict=True, reason=(
-        "open: polarity is decided on the block background, which partly takes in wide powder "
-        "mounds (coverage 4 %), so the shape test vetoes what the physics test finds"))),
+        "open: the block background takes in most of the mounds (mask 4 % of the plate), so the "
+        "shape test vetoes the physics test; these mounds are also sharply peaked (the test "
+        "bed's |u|^6), so their angular overtones (0.39) are too strong for smooth_mounds"))),
     ("clamped-plate", 3, 2)])
 def test_polarity_nodes_and_antinodes(model, m, n):
     nodes = segment(*sand_top_view(model, m, n, 12.0, size=400, seed=9)[:3])
@@ -95,6 +96,65 @@ def test_polarity_nodes_and_antinodes(model, m, n):
                                   n_grains=60000, seed=9)[:3])
     assert nodes.particles == "nodes"
     assert anti.particles == "antinodes"
+
+
+def _polar(profile_of_theta):
+    """A (360 angle x 100 radius) polar warp whose every column is the given angular profile."""
+    th = np.deg2rad(np.arange(360))
+    return np.repeat(profile_of_theta(th)[:, None], 100, axis=1).astype(np.float32)
+
+
+def test_angular_harmonics_tell_a_comb_of_lines_from_smooth_mounds():
+    from chladni_vision.segment import _angular_harmonics
+
+    m = 4
+    # heavy sand: 2m lines 0.05 a wide at ~0.6 a (a Gaussian of sigma 2 deg) on a faint floor
+    d = np.deg2rad((np.arange(360)[:, None] - np.arange(2 * m)[None] * 180.0 / m + 180.0) % (180.0 / m)
+                   - 90.0 / m)
+    lines = _polar(lambda th: 0.05 + np.exp(-0.5 * (d / np.deg2rad(2.0)) ** 2).max(axis=1))
+    # powder: density ~ |u| ~ |cos m theta| between the same lines
+    mounds = _polar(lambda th: np.abs(np.cos(m * th)))
+    hl, hm = _angular_harmonics(lines), _angular_harmonics(mounds)
+    assert hl["angular_harmonic"] == hm["angular_harmonic"] == 2 * m
+    assert hl["overtone_ratio"] > 1.0 and hl["harmonic_share"] < 0.5     # (the overtones say it)
+    # |cos|: the overtones 4m, 6m at 1/5 and 3/35 of the 2m-th harmonic's amplitude
+    assert abs(hm["overtone_ratio"] - ((1 / 5) ** 2 + (3 / 35) ** 2)) < 0.002
+    assert hm["harmonic_share"] > 0.9
+    assert hm["harmonic_coherence"] > 0.99 and hl["harmonic_coherence"] > 0.99
+    # the same mounds turning with the radius (one period over 0.3..0.9 a): no mode of a disc
+    th, r = np.deg2rad(np.arange(360))[:, None], (np.arange(100)[None] + 0.5) / 100
+    spiral = np.abs(np.cos(m * th - 2 * np.pi * (r - 0.3) / 0.6)).astype(np.float32)
+    assert _angular_harmonics(spiral)["harmonic_coherence"] < 0.2
+
+
+def test_smooth_mounds_needs_an_even_order_of_at_least_two_diameters():
+    from chladni_vision.segment import (MOUND_HARMONIC_COHERENCE, MOUND_HARMONIC_SHARE, MOUND_OVERTONE_RATIO,
+                                        smooth_mounds)
+
+    ok = {"angular_harmonic": 8, "harmonic_share": MOUND_HARMONIC_SHARE + 0.05,
+          "overtone_ratio": MOUND_OVERTONE_RATIO - 0.05, "harmonic_coherence": MOUND_HARMONIC_COHERENCE + 0.05}
+    assert smooth_mounds(ok)
+    # lines crossing the annuli obliquely (the phase drifts with the radius): no mode of a disc
+    assert not smooth_mounds({**ok, "harmonic_coherence": MOUND_HARMONIC_COHERENCE - 0.05})
+    assert not smooth_mounds({**ok, "angular_harmonic": 2})     # m = 1: a lopsided light does it
+    assert not smooth_mounds({**ok, "angular_harmonic": 9})     # odd: not cos(m theta) about the centre
+    assert not smooth_mounds({**ok, "harmonic_share": MOUND_HARMONIC_SHARE - 0.05})
+    assert not smooth_mounds({**ok, "overtone_ratio": MOUND_OVERTONE_RATIO + 0.05})
+
+
+@pytest.mark.parametrize("model,m,n", [("clamped-membrane", 5, 1), ("clamped-membrane", 4, 2)])
+def test_wide_heavy_sand_lines_are_a_comb_and_powder_mounds_are_smooth(model, m, n):
+    # Heavy sand in wide lines (0.06 a) and powder of the same mode: the angular spectrum of the
+    # density tells them apart (dev: isolated mounds of a (5, 1) mode were read as heavy sand).
+    sand = segment(*sand_top_view(model, m, n, 7.0, size=400, line_width_over_a=0.06,
+                                  n_grains=40000, seed=3)[:3])
+    powder = segment(*sand_top_view(model, m, n, 7.0, size=400, particles="antinodes",
+                                    n_grains=30000, noise=6.0, seed=3)[:3])
+    assert sand.particles == "nodes" and not sand.details["smooth_mounds"]
+    assert sand.details["angular_harmonic"] == 2 * m and sand.details["overtone_ratio"] > 0.5
+    assert powder.particles == "antinodes" and powder.details["smooth_mounds"]
+    assert powder.details["angular_harmonic"] == 2 * m and powder.details["overtone_ratio"] < 0.25
+    assert powder.details["harmonic_coherence"] > 0.95
 
 
 @pytest.mark.parametrize("model,m,n", [("centre-held-plate", 0, 2), ("centre-held-plate", 0, 3)])
