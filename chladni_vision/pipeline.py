@@ -336,10 +336,16 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         if not (polarity_check == "always" or (polarity_check == "auto" and polarity_unsure(sand, first))):
             return first, False, None
         t0 = time.perf_counter()
+        rings = sand_ring_duty(sand, st.top) if sand.particles == "nodes" else None
+        if polarity_check == "auto" and _narrow_rings(rings):
+            if timed:
+                lap("polarity_check", t0)
+            return first, False, {"segment": sand.particles, "kept": sand.particles,
+                                  "ring_duty": _round(rings[0], 4), "readings": [first.summary()]}
         other = _read(_other_sand(sand, image, st.top), st.top, st.ring, models, identify_kw)
         if timed:
             lap("polarity_check", t0)
-        keep = better_reading(first, other)
+        keep = first if _narrow_rings(rings) else better_reading(first, other)
         return keep, keep is other, {"segment": sand.particles, "kept": keep.sand.particles,
                                      "readings": [r.summary() for r in (first, other)]}
 
@@ -545,6 +551,24 @@ def polarity_unsure(sand, reading) -> bool:
     if _clean(reading) and reading.pattern_score >= POLARITY_CHECK_BELOW:
         return False
     return float(sand.details.get("width_over_a", 1.0)) >= THIN_LINES_OVER_A
+
+
+def sand_ring_duty(sand, top) -> tuple[float, int]:
+    """segment's ring test on a heavy-sand reading: (width over spacing of the radial profile's
+    rings, number of rings); NaN with fewer than two rings."""
+    from .segment import _ring_duty
+
+    return _ring_duty(sand.density, sand.plate_mask, top.center_px, float(top.radius_px))
+
+
+def _narrow_rings(rings) -> bool:
+    """Heavy sand beyond doubt: >= 2 rings narrower than RING_DUTY_NODES of their spacing (a
+    powder mound fills a large part of the gap between two nodal circles, >= 0.25 on the
+    benchmark renders; segment's own rule). The powder reading of such sand finds a mode in the
+    bare plate between the rings (dev rim0011: clamped membrane (1, 4) read as (0, 4))."""
+    from .segment import RING_DUTY_NODES
+
+    return rings is not None and rings[1] >= 2 and rings[0] < RING_DUTY_NODES
 
 
 def better_reading(first: Reading, second: Reading) -> Reading:
