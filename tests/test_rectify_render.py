@@ -312,6 +312,81 @@ def test_plate_inside_its_hard_shadows_outline():
     assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.005   # (+9 % before)
 
 
+#: dev rim0044's scene: brass on white paper and a green mat, a soft shadow on one side.
+_SOFT_CRESCENT_SCENE = {
+    "model": "free-plate", "m": 5, "n": 4, "phi_deg": 338.1887162949945, "radius_mm": 120.0, "rig": {"plate":
+    {"shape": "circle", "center_mm": [0.0, 0.0], "radius_mm": 120.0}}, "camera": {"image_size": [1800, 1350],
+    "camera_matrix": [[1465.9375856433576, 0.0, 899.5], [0.0, 1465.9375856433576, 674.5], [0.0, 0.0, 1.0]],
+    "dist_coeffs": [0.037663766964444984, 0.005242622895744013, -0.00017550960183196902, -0.00020033830008912734,
+    0.0]}, "pose": {"tilt_deg": 16.05667572757371, "tilt_azimuth_deg": 71.07713785002225, "roll_deg":
+    -58.57926864884948, "fill": 0.6181734673932855, "target_mm": [-3.5990713130620895, -3.808733212967533]},
+    "sand": {"particles": "nodes", "n_grains": 13943, "line_width_over_a": 0.04933504228024122, "width_variation":
+    0.23113239816638756, "raggedness": 0.8028996075454722, "clump_fraction": 0.27802461861350375,
+    "stray_fraction": 0.0654024341665214, "settling": 0.7091976429590608, "spill_fraction": 0.0007530644246929008,
+    "grain_mm": 0.44395653624686005, "grain_size_spread": 0.34917099497380044, "colour": "white", "colour_spread":
+    0.2368827463404174, "continuous": 0.0}, "look": {"plate": "brass", "table": "green-mat", "clutter": 7,
+    "frame": "black-board", "wear": 0.0}, "degrade": {"defocus_px": 0.12134968852219474, "motion_px":
+    1.6524053637540346, "motion_angle_deg": 90.78139585192869, "lens_blur_px": 0.3445500529409736, "vignetting":
+    0.28760257886736584, "light_gradient": 0.21740635930790952, "light_angle_deg": 271.0566833050429, "glare":
+    0.41542004938358157, "streaks": 1, "exposure": 0.6454884150300804, "noise": 5.906870542871062,
+    "white_balance_error": 0.014315484874081248, "sharpen": 0.3923821236827265, "jpeg_quality": 87, "hard_light":
+    0.0}
+}
+
+
+@pytest.mark.slow
+def test_plates_edge_read_again_near_where_the_sharp_read_put_it():
+    """Brass on white paper and a green mat, a soft shadow on one side (dev rim0044's render):
+    the outermost border is plate + shadow, soft on half of it. The sharp read inside it (out
+    to 1.2x, where the shadow's ramp and the sheets' edges end lines first) places the plate's
+    edge right but fits only 31 % of the lines; read again as a region border within +-3 % of
+    it, it fits 72 %: the plate (36 px and +5.6 % before: the outline was taken)."""
+    r = synthetic.render(synthetic.scene_from_dict(_SOFT_CRESCENT_SCENE), seed=1012117826)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=120.0)
+    assert rect and rect.details.get("shadow") == "soft border"
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 2.0      # px (36 before)
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.012   # (+5.6 % before)
+
+
+#: dev rim0008's scene: a grey clamp ring with bolts round a black skin on white paper, a soft shadow.
+_SHADED_RING_SCENE = {
+    "model": "clamped-membrane", "m": 6, "n": 3, "phi_deg": 94.40747745211215, "nu": 0.3, "hub_ratio": None,
+    "mix_deg": 0.0, "radius_mm": 150.0, "rig": {"plate": {"shape": "circle", "center_mm": [0.0, 0.0], "radius_mm":
+    150.0}}, "camera": {"image_size": [1800, 1350], "camera_matrix": [[1765.4787029519355, 0.0, 899.5], [0.0,
+    1765.4787029519355, 674.5], [0.0, 0.0, 1.0]], "dist_coeffs": [-0.05472056748542364, 0.0019749096771114944,
+    9.734316605489009e-05, -0.0001539477127684387, 0.0]}, "pose": {"tilt_deg": 10.042061244289515,
+    "tilt_azimuth_deg": 238.3364033681562, "roll_deg": 157.7774726949495, "fill": 0.8452465961203283, "target_mm":
+    [-4.54304703597267, 9.725859783241551]}, "sand": {"particles": "nodes", "n_grains": 10233,
+    "line_width_over_a": 0.037398072940611655, "width_variation": 0.5387407967661093, "raggedness":
+    0.9860391312392067, "clump_fraction": 0.154464233342875, "stray_fraction": 0.018125125804680644, "settling":
+    0.896476408511784, "spill_fraction": 0.006509750946693578, "grain_mm": 0.5124090504795389,
+    "grain_size_spread": 0.3658808777436356, "colour": "gold", "colour_spread": 0.21811979394365033, "continuous":
+    0.7736184694596469}, "superposition": None, "look": {"plate": "black-rubber", "table": "white-paper",
+    "clutter": 4, "frame": "black-board", "wear": 0.0}, "degrade": {"defocus_px": 0.16427609158900025,
+    "motion_px": 1.8459126850805252, "motion_angle_deg": 3.0548733914469683, "lens_blur_px": 0.4163972096416475,
+    "vignetting": 0.3925631808260775, "light_gradient": 0.08963007143529743, "light_angle_deg":
+    299.36225065632044, "glare": 0.0, "streaks": 0, "exposure": 0.8486472778599975, "noise": 3.517085789611262,
+    "white_balance_error": 0.0892891800803047, "sharpen": 0.771175835952115, "jpeg_quality": 97, "hard_light":
+    0.0}
+}
+
+
+@pytest.mark.slow
+def test_clamp_rings_inner_edge_past_a_shaded_band():
+    """A grey clamp ring round a black skin (dev rim0008's render): the ring's band is shaded
+    across its width, so its first departure from the level at its outer edge is a soft ramp at
+    0.955 of the outer size, not the skin's edge (0.91). The skin's edge is a crisp region border
+    of its own there, concentric with the ring: it is the rim (+9.9 % radius before: the ring's
+    outer edge was taken)."""
+    r = synthetic.render(synthetic.scene_from_dict(_SHADED_RING_SCENE), seed=856367395)
+    rect = rectify_rim(r.decoded(), r.camera, radius_mm=150.0)
+    assert rect and "ring_outer_px" in rect.details and rect.details.get("ring_past_bevel")
+    truth_c = np.array(r.truth["plate"]["center_px"])
+    assert np.hypot(*(np.asarray(rect.plate_center_px) - truth_c)) < 1.5      # px
+    assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1) < 0.005   # (+9.9 % before)
+
+
 #: dev rim0025's scene at half size: faint powder mounds of a (4, 0) mode on black steel, two
 #: glare streaks across the plate, a lamp; the photographer aimed 34 mm off the centre.
 _STREAK_SCENE = {

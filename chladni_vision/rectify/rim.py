@@ -673,12 +673,31 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
         return (b is not None and b[1] >= min_fit and b[0][3] < e[3] and (not lit or _runs_along(b[0], crisp))
                 and _soft_fraction(small, b[0], sx) < min(max_soft, soft))
 
+    def narrow(b, rule):
+        # The sharp read reaches out to 1.2x e, where the shadow's ramp and clutter beyond it
+        # (sheet edges, bolts) end lines first, so its ellipse is a rough one. Read again within
+        # +-3 % of it: the plate's (or ring's) own edge, crisp all round, is a credible border
+        # there and fits more lines (dev rim0008, the sharp read 22 px off a clamp ring's outer
+        # edge, 0.5 -> 0.77 on it).
+        b2 = _boundary(img, b[0], np.random.default_rng(seed), reach=0.03, rule=rule, sx=sx)
+        ok = (b2 is not None and _same(b2[0], b[0], 0.05) and b2[1] > b[1] and _credible_border(b2)
+              and plate_edge(b2, _MIN_BORDER_INLIERS, _MAX_SOFT_OWN_EDGE))
+        return b2 if ok else None
+
     nb = _boundary(img, e, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
     if plate_edge(nb, _MIN_SHARP_INLIERS if lit else _MIN_BORDER_INLIERS):
-        return soft, nb
+        return soft, narrow(nb, "sharp") or nb
     for b in sorted(borders, key=lambda b: -b[0][2] * b[0][3]):
         if not _same(b[0], e) and plate_edge(b, _MIN_BORDER_INLIERS, _MAX_SOFT_OWN_EDGE):   # not e read again
             return soft, b
+    if nb is not None and plate_edge(nb, 0.0, _MAX_SOFT_OWN_EDGE):
+        # A crisp sharp read along the lit side on too few lines may still be on the edge, where
+        # the plate's own step is no sharp one on many lines (against its shadow): read as a
+        # region border there (dev rim0044, brass in a soft crescent on white paper: sharp 0.31,
+        # narrow sharp 0.34, narrow region border 0.72).
+        nb2 = narrow(nb, "sharp") or narrow(nb, "outer")
+        if nb2 is not None:
+            return soft, nb2
     return soft, None
 
 
@@ -882,6 +901,28 @@ def _band_roughness(g, outer, inner, n=1440):
     return spread(mid(outer, inner, 0.5)) / spread(out)
 
 
+def _ring_past_a_bevel(small, g, outer, soft_end, borders, sx):
+    """A clamp ring's inner edge beyond a soft end of its band, or None.
+
+    A bevelled or rounded ring is shaded across its width, so its band's first departure from
+    the level at its outer edge can be a soft ramp mid-ring (``soft_end``) rather than the
+    skin's edge. The skin's edge is then a region border of its own further in: concentric with
+    the ring's outer edge, crisp all round (_MAX_SOFT_OWN_EDGE), credible (the inside unlike the
+    outside on most angles: a step into the skin, not a sand line), 0.6-0.985 of the outer size,
+    and the band out to it is smooth like the table (not sand). Returns (ellipse, tau, details)
+    as ``_ring_inner`` does, or None."""
+    for b in sorted(borders, key=lambda b: -b[0][2]):
+        e = b[0]
+        if (e[2] >= soft_end[0][2] or not 0.6 <= e[2] / outer[2] <= 0.985 or not _credible_border(b)
+                or not _concentric_with(e, outer) or _soft_fraction(small, e, sx) > _MAX_SOFT_OWN_EDGE):
+            continue
+        if _band_roughness(g, _scale_ellipse(outer, sx), _scale_ellipse(e, sx)) > _MAX_RING_ROUGHNESS:
+            continue
+        return e, soft_end[1], {"ring_inner_over_outer": float(e[2] / outer[2]), "ring_sustained": float(b[2]),
+                                "ring_inlier_fraction": float(b[1])}
+    return None
+
+
 def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> RimFit:
     """Find the plate rim as an ellipse in a grey (or BGR) photo.
 
@@ -904,6 +945,7 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
     concentric = []      # (ellipse in the reduced image, kind)
     mode, tau = "step", None
     crescent_shadow = None   # the shadow's outline when the plate was found inside it (reduced px)
+    bounds = []              # region borders found by the search (none when refining a hint)
     if hint is not None:
         e0 = _scale_ellipse(tuple(float(v) for v in hint), 1.0 / sx)
         best = _grow(E, e0) or e0
@@ -1026,9 +1068,12 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             details["band_is_sand"] = True
             ring = None
     if ring is not None and _soft_fraction(small, ring[0], sx) > 0.5:
-        # The band ends in a soft ramp: shading or wear on the plate, not the skin's edge.
+        # The band ends in a soft ramp: shading or wear on the plate, not the skin's edge - or
+        # a ring's bevel, shaded across, with the skin's crisp edge further in.
         details["band_end_soft"] = True
-        ring = None
+        ring = _ring_past_a_bevel(small, g, best, ring, bounds, sx)
+        if ring is not None:
+            details["ring_past_bevel"] = True
     if ring is not None and _soft_fraction(small, best, sx) > 0.5:
         # A smooth band with a SOFT outer edge: the plate's shadow on the table (a clamp ring's
         # edge is as crisp as the plate's). Its inner end is the plate's border, where a real
