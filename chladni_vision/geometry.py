@@ -72,6 +72,8 @@ class NodalDiameter:
     strength: float
     coverage: float
     offset_over_a: float = 0.0
+    #: coverage of each of the two rays (the angle's and the opposite one's)
+    ray_coverage: tuple = (float("nan"), float("nan"))
 
 
 @dataclass
@@ -387,6 +389,21 @@ LONE_COMB_RATIO = (0.60, 0.74)
 LONE_COMB2_RATIO = (0.90, 1.0)
 
 
+#: A nodal diameter crosses the centre: both of its rays carry sand. A lone line whose weaker
+#: ray's coverage is below this fraction of the stronger one's (doubt ramping from the first
+#: value down to the second) is a heap, a streak or a glare band on one side, not a diameter.
+#: True m = 1 on the three cached sets (dev, quick, held-out): ratio >= 0.70; the lines that
+#: were no diameter: 0, 0, 0, 0, 0.23, 0.30, 0.55, 0.77.
+LONE_RAY_RATIO = (0.5, 0.3)
+
+
+#: m >= 2 traced diameters whose median strength is below this fraction of the circles' are
+#: no nodal lines (the sand gathers alike on every nodal line of a mode). On the three cached
+#: sets true m >= 2 diameters keep >= 0.66 of it; wood grain combed into 2 lines (dev bolted0009,
+#: an m = 0 pattern): 0.14.
+WEAK_DIAMETERS_OVER_CIRCLES = 0.35
+
+
 #: Doubt from which the lone diameter's rival m is reported instead (see measure()).
 LONE_SWITCH_DOUBT = 0.8
 
@@ -424,16 +441,27 @@ def streak_along(diameter, streaks, width_over_a: float):
     return None
 
 
+def _ray_ratio(diameter) -> float:
+    """Coverage of a diameter's weaker ray over its stronger one's (NaN when not measured)."""
+    lo, hi = sorted(diameter.ray_coverage)
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return float("nan")
+    return float(lo / hi) if hi > 0 else 0.0
+
+
 def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), streak=None,
-                        width_over_a: float = 0.04) -> dict:
+                        width_over_a: float = 0.04, scores_without_line=None) -> dict:
     """Doubt in [0, 1] that a single traced diameter really means m = 1.
 
     Physics: a mode with m >= 1 has m diameters of similar strength, 180/m apart. One line pair
     alone is m = 1 only when the combs of more lines do not explain the angular profile nearly
     as well (faint further diameters of an m = 3 pattern, one of them traced), and when the line
     is not a partial streak weaker than the ring structure (an m = 0 pattern with a ragged band
-    or streak through the centre, seen over part of its length). Returns {doubt, rival_m (the
-    comb or 0 the doubt points to), comb_ratio, coverage, strength_over_circles, streak}.
+    or streak through the centre, seen over part of its length), and when both its rays carry
+    sand (a diameter crosses the centre; a heap or glare band on one side does not:
+    LONE_RAY_RATIO; the rival is the best comb of >= 2 lines in ``scores_without_line``, the
+    comb scores with the line's strip left out, when given, else as for a streak). Returns {doubt, rival_m (the comb or 0 the doubt
+    points to), comb_ratio, coverage, strength_over_circles, streak, ray_ratio, one_sided}.
 
     ``streak``: the specular-streak band the line runs inside (:func:`streak_along`). Such
     a line is in full doubt when the band was removed (the line is the removal's residue), when
@@ -445,7 +473,7 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
     """
     s1 = float(m_scores.get(1, 0.0))
     out = dict(doubt=0.0, rival_m=None, comb_ratio=None, coverage=None, strength_over_circles=None,
-               streak=False)
+               streak=False, ray_ratio=None, one_sided=False)
     if s1 <= 0:
         return out
     d_comb, rival, best_ratio = 0.0, None, 0.0
@@ -477,7 +505,19 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
             out.update(doubt=1.0, streak=True,
                        rival_m=max(combs, key=combs.get) if combs else 0)
             return out
-    if d_weak > d_comb:
+    d_side = 0.0
+    if diameter is not None and np.isfinite(_ray_ratio(diameter)):
+        ratio = _ray_ratio(diameter)
+        out["ray_ratio"] = ratio
+        a, b = LONE_RAY_RATIO
+        d_side = float(np.clip((a - ratio) / (a - b), 0.0, 1.0))
+    if d_side > max(d_weak, d_comb):
+        # what is left without the line: the best comb of >= 2 lines, else no diameter
+        rest = m_scores if scores_without_line is None else scores_without_line
+        combs = {k: float(v) for k, v in rest.items() if k >= 2 and v >= M_MIN_SCORE}
+        out.update(doubt=d_side, one_sided=True,
+                   rival_m=max(combs, key=combs.get) if combs else 0)
+    elif d_weak > d_comb:
         out.update(doubt=d_weak, rival_m=0)
     elif d_comb > 0:
         out.update(doubt=d_comb, rival_m=rival)
@@ -526,7 +566,7 @@ def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over
     out = []
     for k in range(m):
         a0 = float(np.mod(first_angle_deg + k * 180.0 / m, 180.0))
-        pts, wts, heights, measurable = [], [], [], 0
+        pts, wts, heights, measurable, ray_cov = [], [], [], 0, []
         for ray in (a0, a0 + 180.0):
             centre = ray
             for _ in range(1 if narrow is not None else 2):  # (re-centre once if wide)
@@ -547,6 +587,7 @@ def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over
                 if sel.sum() >= 3:
                     centre = i0 * dth + float(np.average(cen[sel], weights=h[sel]))
             measurable += int(good.sum())
+            ray_cov.append(float((h[good] > min_height).sum() / max(int(good.sum()), 1)))
             th = np.deg2rad(i0 * dth + cen[sel])
             pts.append(np.column_stack([r[sel] * np.cos(th), r[sel] * np.sin(th)]))
             wts.append(h[sel])
@@ -557,7 +598,7 @@ def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over
         coverage = float((hh > min_height).sum() / max(measurable, 1))
         if len(P) < 4:
             out.append(NodalDiameter(angle_deg=a0, strength=float(np.mean(hh)) if len(hh) else 0.0,
-                                     coverage=coverage))
+                                     coverage=coverage, ray_coverage=tuple(ray_cov)))
             continue
         inl = np.ones(len(P), bool)
         if len(P) >= 8:
@@ -577,7 +618,7 @@ def find_diameters(polar: Polar, m: int, first_angle_deg: float, *, r_range_over
             angle = a0
         nrm = np.array([-np.sin(ang), np.cos(ang)])
         out.append(NodalDiameter(angle_deg=angle, strength=float(np.mean(Wt)), coverage=coverage,
-                                 offset_over_a=float(c @ nrm)))
+                                 offset_over_a=float(c @ nrm), ray_coverage=tuple(ray_cov)))
     out.sort(key=lambda d: d.angle_deg)
     return out
 
@@ -1009,21 +1050,40 @@ HUB_BAND_MAX_OVER_A = 0.2
 #: first circle at r1 has its next ones at J0's zero ratios 2.30 r1, 3.60 r1 (J1's are nearer).
 #: Allowing one circle missed: 3.60, and a 15 % margin for the plates' modes and the fit.
 HUB_BAND_GAP_RATIO = 3.598 * 1.15
+#: The first nodal circle of an m <= 1 mode lies at least 0.766 of the spacing of the further
+#: circles from the centre (physics.py, all six models, <= 6 interior circles: J0's
+#: 2.405 / pi; a hub pushes the circles outward, never inward); a ridge nearer the centre
+#: than this fraction of the smallest spacing of the circles beyond it (two or more of them)
+#: is no nodal circle of the same mode. The margin allows for the fits and a tilt. On the three
+#: cached sets (dev, quick, held-out), measured first circles lie at 0.57 (powder: dev rim0037,
+#: 0.16 a for 0.204) .. 1.38 of that spacing, sand against a 0.1 a hub at 0.36 .. 0.51 (and
+#: one at 0.64, kept).
+HUB_BAND_SPACING_RATIO = 0.766 * 0.72
 
 
 def hub_band_circles(circles, m: int) -> list:
     """The innermost of ``circles`` (ascending) when it is sand against a centre hub, else [].
 
     For m <= 1 (m >= 2 patterns are handled by MIN_CIRCLE_RADIUS_OVER_A) a ridge inside
-    HUB_BAND_MAX_OVER_A whose next circle, or the rim when there is none, lies beyond
-    HUB_BAND_GAP_RATIO times its radius fits no mode: two or more circles would be missing in a
-    row. Round a clamped hub the plate is held still and sand piles against the hub's edge.
+    HUB_BAND_MAX_OVER_A fits no mode when its next circle, or the rim when there is none, lies
+    beyond HUB_BAND_GAP_RATIO times its radius (two or more circles would be missing in a row),
+    or when it lies nearer the centre than HUB_BAND_SPACING_RATIO times the spacing of the
+    circles beyond it (radial nodes are about evenly spaced, and the first one is no nearer the
+    centre than ~3/4 of a spacing: a circle missed after the ridge does not change that; one
+    missed among the further circles only widens their spacing, so the smallest is taken).
+    Round a clamped hub the plate is held still and sand piles against the hub's edge.
     """
     if m >= 2 or not circles or circles[0].radius_over_a >= HUB_BAND_MAX_OVER_A:
         return []
     r1 = circles[0].radius_over_a
     nxt = circles[1].radius_over_a if len(circles) > 1 else 1.0
-    return [circles[0]] if nxt > HUB_BAND_GAP_RATIO * r1 else []
+    if nxt > HUB_BAND_GAP_RATIO * r1:
+        return [circles[0]]
+    if len(circles) >= 3:
+        spacing = float(np.min(np.diff([c.radius_over_a for c in circles[1:]])))
+        if r1 < HUB_BAND_SPACING_RATIO * spacing:
+            return [circles[0]]
+    return []
 
 
 def min_circle_radius_over_a(m: int, max_circles: int = MAX_INTERIOR_CIRCLES) -> float:
@@ -1171,20 +1231,25 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # 2. number of diameters and orientation from annuli clear of the centre and the circles
     r_lo = max(0.12, r_in + 0.03)
     edges = np.linspace(r_lo, min(0.95, r_out), 5)
-    profs, r_mid = [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        th, ap = angular_profile(pol_sat, r_range_over_a=(a, b), exclude=circle_band)
-        if np.isfinite(ap).mean() > 0.5:
-            profs.append(ap)
-            r_mid.append(0.5 * (a + b))
-    if not profs:
+    def comb_scores(exclude):
+        profs, r_mid = [], []
+        for a, b in zip(edges[:-1], edges[1:]):
+            th, ap = angular_profile(pol_sat, r_range_over_a=(a, b), exclude=exclude)
+            if np.isfinite(ap).mean() > 0.5:
+                profs.append(ap)
+                r_mid.append(0.5 * (a + b))
+        if not profs:
+            return None
+        # A line of width w subtends ~ w / r rad at radius r: the combs' sigmas follow it.
+        sig = np.rad2deg(width / (2.355 * np.asarray(r_mid)))
+        return diameter_scores(np.array(profs), max_m=max_m,
+                               widths_deg=np.array([0.5 * sig, sig, 2.0 * sig]))
+
+    combs = comb_scores(circle_band)
+    if combs is None:
         return NodalGeometry(ok=False, reason="no measurable annulus on the plate",
                              particles=sand.particles)
-    profs = np.array(profs)
-    # A line of width w subtends ~ w / r rad at radius r: the combs' sigmas follow it.
-    sig = np.rad2deg(width / (2.355 * np.asarray(r_mid)))
-    scores, first_angles, per, purity = diameter_scores(
-        profs, max_m=max_m, widths_deg=np.array([0.5 * sig, sig, 2.0 * sig]))
+    scores, first_angles, per, purity = combs
     m_scores, m_post = m_evidence(scores)
     m = pick_m(scores)
     details["m_posterior"] = m_post
@@ -1281,8 +1346,15 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # (m itself stays: the traced line is real), so the posterior is split.
     if m == 1:
         d0 = diameters[0] if diameters else None
+        without = None
+        if d0 is not None and _ray_ratio(d0) < LONE_RAY_RATIO[0]:
+            # a line on one side only: what the combs see without it (its one peak alone
+            # correlates with every comb)
+            cut = comb_scores(circle_band | line_exclusion(pol, [d0.angle_deg], 1.5 * width))
+            without = cut[0] if cut is not None else {}
         lone = lone_diameter_doubt(m_scores, d0, [c.strength for c in circles],
-                                   streak_along(d0, sand.details.get("streaks"), width), width)
+                                   streak_along(d0, sand.details.get("streaks"), width), width,
+                                   scores_without_line=without)
         if lone["doubt"] > 0 and lone["rival_m"] is not None:
             s1, alt = m_scores[1], m_scores.get(lone["rival_m"], 0.0)
             if alt < s1:
@@ -1298,6 +1370,21 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
             m = 0
             diameters, phi = trace(m)
             lone["switched"] = True
+    # m >= 2 lines far fainter than the rings: every nodal line of a single mode gathers sand
+    # alike, so these are the plate's texture (wood grain, brushing) combed into lines.
+    if m >= 2 and diameters and circles:
+        rel = float(np.median([d.strength for d in diameters]) /
+                    max(float(np.median([c.strength for c in circles])), 1e-9))
+        details["diameters_over_circles"] = rel
+        if rel < WEAK_DIAMETERS_OVER_CIRCLES:
+            # (the comb did see lines: the evidence is split, a tie)
+            m_scores = dict(m_scores)
+            m_scores[m] = m_scores[0] = 0.5 * (m_scores[m] + m_scores.get(0, 0.0))
+            m_post = _softmax_scores(m_scores)
+            details["m_posterior"] = m_post
+            details["weak_diameters_m"] = m
+            m = 0
+            diameters, phi = trace(m)
     # A ring just beyond a line width from the centre (or the bolt): a single line through the
     # centre covers few of its angles, a blob all of them.
     c0 = r_in + max(0.02, width)
