@@ -1296,6 +1296,18 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     lines = sand.mask if sand.particles != "antinodes" else (sand.plate_mask & ~sand.mask)
     line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
+    bolt = centre_bolt_radius(pol, r_in)
+    details["centre_bolt_radius_over_a"] = bolt
+    # A bright bolt or hub that segmentation kept is no sand line: the circles' sand test
+    # measures them against the lines' level without it (a bolt as bright as the sand heaps
+    # raised that level by 40 % and dropped a faint real circle: dev bolted0005).
+    circle_level = line_level
+    if bolt is not None and lines.any():
+        rmap = _radius_map(E.shape, round(float(center_px[0]), 1), round(float(center_px[1]), 1),
+                           round(R, 1))
+        off_bolt = lines & (rmap > bolt + width)
+        if off_bolt.sum() > 50:
+            circle_level = float(np.percentile(E[off_bolt], 75))
 
     # (uint8 nearest: a quarter of polar_warp's cost; only its mean over a ridge is used)
     lines_pol = cv2.remap(lines.astype(np.uint8), *polar_maps(center_px, R, *pol.values.shape[::-1]),
@@ -1308,7 +1320,7 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         c = refine_circle(pol_sat, rc, win, exclude=excl, rng=rng)
         c.strength = max(c.strength, 0.0)
         c.peak_over_line, c.mask_fraction = circle_sand_evidence(
-            pol, lines_pol, rc, hw, line_level, exclude=excl)
+            pol, lines_pol, rc, hw, circle_level, exclude=excl)
         if m >= 2 and c.radius_over_a < MIN_CIRCLE_MARGIN * MIN_CIRCLE_RADIUS_OVER_A[
                 min(m, len(MIN_CIRCLE_RADIUS_OVER_A) - 1)]:
             centre_edge.append(c.radius_over_a)
@@ -1397,8 +1409,6 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         details["centre_score"] = (cl - floor) / max(line_level - floor, 1e-6)
         centre_blob = bool(details["centre_score"] > 0.2)   # calibrated on renders
 
-    bolt = centre_bolt_radius(pol, r_in)
-    details["centre_bolt_radius_over_a"] = bolt
     ap_all = angular_profile(pol, r_range_over_a=(r_lo, min(0.95, r_out)),
                              exclude=circle_band)
     ok = bool(circles or diameters or rim_is_nodal)

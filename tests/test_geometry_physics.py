@@ -110,3 +110,33 @@ def test_lines_far_fainter_than_the_rings_are_no_nodal_diameters():
         img2 = np.maximum(img2, ov)
     g2 = measure(segment(img2, c, R), c, R)
     assert g2.m == 2 and "weak_diameters_m" not in g2.details
+
+
+def _rings_and_bolt(bolt_over_a, size=401, seed=0):
+    # Thin sparse rings (centre-held (0, 2): 0.513, 0.872 a) and a bright bolt that
+    # segmentation kept in its mask, denser than every grain of sand.
+    from chladni_vision.segment import SandMask
+
+    rng = np.random.default_rng(seed)
+    R, c = 180.0, (200.0, 200.0)
+    yy, xx = np.mgrid[:size, :size]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    d = np.zeros((size, size), np.float32)
+    for rc in (0.513, 0.872):
+        d = np.maximum(d, 0.45 * np.exp(-0.5 * ((r - rc) / 0.006) ** 2) * (0.6 + 0.4 * rng.random(d.shape)))
+    d[r < bolt_over_a] = 1.0
+    plate = r < 0.985
+    d[~plate] = 0
+    m = d > 0.2
+    return SandMask(ok=True, reason=None, density=d, mask=m, plate_mask=plate, particles="nodes",
+                    coverage=float(m.mean()), details={"width_over_a": 0.03}), c, R
+
+
+def test_a_bright_bolt_does_not_raise_the_level_circles_are_judged_by():
+    ref = measure(*_rings_and_bolt(0.0))
+    s, c, R = _rings_and_bolt(0.12)
+    g = measure(s, c, R)
+    assert abs(g.centre_bolt_radius_over_a - 0.12) < 0.01
+    assert [round(x, 2) for x in g.circle_radii_over_a] == [0.51, 0.87]
+    assert np.allclose([x.sand_probability for x in g.circles],
+                       [x.sand_probability for x in ref.circles], atol=0.02)
