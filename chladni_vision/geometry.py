@@ -875,6 +875,45 @@ def _radius_map(shape, cx: float, cy: float, R: float) -> np.ndarray:
     return r
 
 
+@functools.lru_cache(maxsize=4)
+def _sector_map(shape, cx: float, cy: float, n_sectors: int) -> np.ndarray:
+    """Angular sector index (0 .. n_sectors - 1) of every pixel about (cx, cy) (cached)."""
+    yy, xx = np.ogrid[:shape[0], :shape[1]]
+    a = np.arctan2((yy - cy).astype(np.float32), (xx - cx).astype(np.float32))
+    s = ((a + np.pi) * (n_sectors / (2 * np.pi))).astype(np.int16) % n_sectors
+    s.flags.writeable = False
+    return s
+
+
+#: Sectors over which the sand lines' level is taken (LINE_LEVEL_SECTORS, median of each
+#: sector's 75th percentile), and the factor by which the plain level must exceed it to be
+#: replaced (a glare heap on one side: 1.7 on dev bolted0040; an even pattern ~1.05).
+LINE_LEVEL_SECTORS, LINE_LEVEL_HEAP_RATIO = 12, 1.25
+
+
+def _sector_line_level(E, lines, center_px, R, r_min_over_a=None, fallback=1.0) -> float:
+    """The sand lines' level for the circles' sand test: the median over angular sectors of
+    each sector's 75th percentile of the evidence on the mask, outside ``r_min_over_a`` (a
+    bolt or hub). Nodal lines run all round the plate; a glare heap or a pile that
+    segmentation kept fills a few sectors and would otherwise set the level (dev bolted0040:
+    a glare heap on one side, 1.7 x the sectors' median) and drop real faint circles.
+    ``fallback`` when too little mask is seen."""
+    cx, cy = round(float(center_px[0]), 1), round(float(center_px[1]), 1)
+    sel = lines
+    if r_min_over_a is not None:
+        sel = sel & (_radius_map(E.shape, cx, cy, round(float(R), 1)) > r_min_over_a)
+    idx = np.flatnonzero(sel)
+    if idx.size < 50:
+        return float(fallback)
+    sec = _sector_map(E.shape, cx, cy, LINE_LEVEL_SECTORS).ravel()[idx]
+    vals = E.ravel()[idx]
+    order = np.argsort(sec, kind="stable")
+    sec, vals = sec[order], vals[order]
+    bounds = np.searchsorted(sec, np.arange(LINE_LEVEL_SECTORS + 1))
+    levels = [np.percentile(vals[a:b], 75) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 20]
+    return float(np.median(levels)) if levels else float(fallback)
+
+
 def powder_evidence(density, plate, details=None) -> np.ndarray:
     """Nodal evidence of light powder on the antinodes: the distance from the nearest mound.
 
@@ -1299,8 +1338,9 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     bolt = centre_bolt_radius(pol, r_in)
     details["centre_bolt_radius_over_a"] = bolt
     # A bright bolt or hub that segmentation kept is no sand line: the circles' sand test
-    # measures them against the lines' level without it (a bolt as bright as the sand heaps
-    # raised that level by 40 % and dropped a faint real circle: dev bolted0005).
+    # measures against the lines' level without it (a bolt denser than the sand raised that
+    # level by 40 % and dropped a real faint circle: dev bolted0005). The rim and centre cues
+    # keep the plain level.
     circle_level = line_level
     if bolt is not None and lines.any():
         rmap = _radius_map(E.shape, round(float(center_px[0]), 1), round(float(center_px[1]), 1),
@@ -1308,6 +1348,13 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         off_bolt = lines & (rmap > bolt + width)
         if off_bolt.sum() > 50:
             circle_level = float(np.percentile(E[off_bolt], 75))
+    # A heap on one side (glare, a pile) lifts it too: the sectors' median replaces it when
+    # clearly lower (the sand test was calibrated on the plain level, and the sectors' median
+    # runs ~5 % lower on an even pattern).
+    sector_level = _sector_line_level(E, lines, center_px, R,
+                                      None if bolt is None else bolt + width, circle_level)
+    if circle_level > LINE_LEVEL_HEAP_RATIO * sector_level:
+        circle_level = sector_level
 
     # (uint8 nearest: a quarter of polar_warp's cost; only its mean over a ridge is used)
     lines_pol = cv2.remap(lines.astype(np.uint8), *polar_maps(center_px, R, *pol.values.shape[::-1]),

@@ -140,3 +140,20 @@ def test_a_bright_bolt_does_not_raise_the_level_circles_are_judged_by():
     assert [round(x, 2) for x in g.circle_radii_over_a] == [0.51, 0.87]
     assert np.allclose([x.sand_probability for x in g.circles],
                        [x.sand_probability for x in ref.circles], atol=0.02)
+
+
+def test_a_heap_on_one_side_does_not_raise_the_level_circles_are_judged_by():
+    # Nodal lines run all round the plate; a dense heap (glare, a pile) filling 45 deg of one
+    # side is most of the sparse rings' mask, and the rings stay sand.
+    ref = measure(*_rings_and_bolt(0.0))
+    s, c, R = _rings_and_bolt(0.0)
+    yy, xx = np.mgrid[:s.density.shape[0], :s.density.shape[1]]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    a = np.degrees(np.arctan2(yy - c[1], xx - c[0]))
+    heap = (r > 0.6) & (r < 0.8) & (np.abs(a - 90.0) < 22.5)
+    s.density[heap] = 1.0
+    s.mask[heap] = True
+    g = measure(s, c, R)
+    assert g.m == 0 and [round(x, 2) for x in g.circle_radii_over_a] == [0.51, 0.87]
+    assert np.allclose([x.sand_probability for x in g.circles],
+                       [x.sand_probability for x in ref.circles], atol=0.05)
