@@ -891,7 +891,8 @@ def _sector_map(shape, cx: float, cy: float, n_sectors: int) -> np.ndarray:
 LINE_LEVEL_SECTORS, LINE_LEVEL_HEAP_RATIO = 12, 1.25
 
 
-def _sector_line_level(E, lines, center_px, R, r_min_over_a=None, fallback=1.0) -> float:
+def _sector_line_level(E, lines, center_px, R, r_min_over_a=None, fallback=1.0,
+                       n_sectors: int = LINE_LEVEL_SECTORS) -> float:
     """The sand lines' level for the circles' sand test: the median over angular sectors of
     each sector's 75th percentile of the evidence on the mask, outside ``r_min_over_a`` (a
     bolt or hub). Nodal lines run all round the plate; a glare heap or a pile that
@@ -905,11 +906,13 @@ def _sector_line_level(E, lines, center_px, R, r_min_over_a=None, fallback=1.0) 
     idx = np.flatnonzero(sel)
     if idx.size < 50:
         return float(fallback)
-    sec = _sector_map(E.shape, cx, cy, LINE_LEVEL_SECTORS).ravel()[idx]
     vals = E.ravel()[idx]
+    if n_sectors <= 1:
+        return float(np.percentile(vals, 75))
+    sec = _sector_map(E.shape, cx, cy, n_sectors).ravel()[idx]
     order = np.argsort(sec, kind="stable")
     sec, vals = sec[order], vals[order]
-    bounds = np.searchsorted(sec, np.arange(LINE_LEVEL_SECTORS + 1))
+    bounds = np.searchsorted(sec, np.arange(n_sectors + 1))
     levels = [np.percentile(vals[a:b], 75) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 20]
     return float(np.median(levels)) if levels else float(fallback)
 
@@ -1351,9 +1354,22 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # A heap on one side (glare, a pile) lifts it too: the sectors' median replaces it when
     # clearly lower (the sand test was calibrated on the plain level, and the sectors' median
     # runs ~5 % lower on an even pattern).
-    sector_level = _sector_line_level(E, lines, center_px, R,
-                                      None if bolt is None else bolt + width, circle_level)
-    if circle_level > LINE_LEVEL_HEAP_RATIO * sector_level:
+    # Both off the traced diameters' strips: a lone diameter's sand fills only its own two
+    # sectors (held-out bolted0011).
+    off_lines = lines
+    if diameters:
+        ang = np.deg2rad([d.angle_deg for d in diameters])
+        yy, xx = np.nonzero(lines)
+        yy, xx = yy[::2], xx[::2]                   # (a level: half the pixels are plenty)
+        dx, dy = xx - float(center_px[0]), yy - float(center_px[1])
+        dist = np.min(np.abs(dx[:, None] * np.sin(ang)[None] - dy[:, None] * np.cos(ang)[None]), axis=1)
+        off_lines = np.zeros_like(lines)
+        keep = dist > 1.2 * width * R
+        off_lines[yy[keep], xx[keep]] = True
+    r_min = None if bolt is None else bolt + width
+    sector_level = _sector_line_level(E, off_lines, center_px, R, r_min, circle_level)
+    plain_off = _sector_line_level(E, off_lines, center_px, R, r_min, circle_level, n_sectors=1)
+    if min(circle_level, plain_off) > LINE_LEVEL_HEAP_RATIO * sector_level:
         circle_level = sector_level
 
     # (uint8 nearest: a quarter of polar_warp's cost; only its mean over a ridge is used)

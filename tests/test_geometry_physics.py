@@ -157,3 +157,25 @@ def test_a_heap_on_one_side_does_not_raise_the_level_circles_are_judged_by():
     assert g.m == 0 and [round(x, 2) for x in g.circle_radii_over_a] == [0.51, 0.87]
     assert np.allclose([x.sand_probability for x in g.circles],
                        [x.sand_probability for x in ref.circles], atol=0.05)
+
+
+def test_a_lone_diameters_sand_is_no_heap():
+    # m = 1: the sand fills the two sectors of its one line, stray grains the rest. The sectors
+    # are judged off the traced line's strip, so the line's sand still sets the level and a
+    # faint ring of stray-grain density (0.3 of the line's) is not taken for a sand circle.
+    from chladni_vision.segment import SandMask
+
+    rng = np.random.default_rng(0)
+    R, c, size = 180.0, (200.0, 200.0), 401
+    yy, xx = np.mgrid[:size, :size]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    d = 0.9 * np.exp(-0.5 * ((yy - c[1]) / R / 0.012) ** 2) * (0.7 + 0.3 * rng.random(r.shape))
+    d = np.maximum(d, np.where(rng.random(r.shape) < 0.01, 0.35, 0.0))
+    d = np.maximum(d, 0.3 * np.exp(-0.5 * ((r - 0.25) / 0.006) ** 2) * (0.6 + 0.4 * rng.random(r.shape)))
+    plate = r < 0.985
+    d = np.where(plate, d, 0.0).astype(np.float32)
+    s = SandMask(ok=True, reason=None, density=d, mask=d > 0.2, plate_mask=plate, particles="nodes",
+                 coverage=float((d > 0.2).mean()), details={"width_over_a": 0.03})
+    g = measure(s, c, R)
+    assert g.m == 1 and abs((g.diameters[0].angle_deg + 90) % 180 - 90) < 0.5
+    assert g.circles == [] and [round(x, 2) for x in g.details["faint_circles_over_a"]] == [0.25]
