@@ -904,16 +904,13 @@ def _sector_line_level(E, lines, center_px, R, r_min_over_a=None, fallback=1.0,
     if r_min_over_a is not None:
         sel = sel & (_radius_map(E.shape, cx, cy, round(float(R), 1)) > r_min_over_a)
     idx = np.flatnonzero(sel)
-    if idx.size < 50:
+    if idx.size < 12:
         return float(fallback)
     vals = E.ravel()[idx]
     if n_sectors <= 1:
         return float(np.percentile(vals, 75))
     sec = _sector_map(E.shape, cx, cy, n_sectors).ravel()[idx]
-    order = np.argsort(sec, kind="stable")
-    sec, vals = sec[order], vals[order]
-    bounds = np.searchsorted(sec, np.arange(n_sectors + 1))
-    levels = [np.percentile(vals[a:b], 75) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 20]
+    levels = [np.percentile(v, 75) for v in (vals[sec == k] for k in range(n_sectors)) if v.size >= 5]
     return float(np.median(levels)) if levels else float(fallback)
 
 
@@ -1356,19 +1353,20 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # runs ~5 % lower on an even pattern).
     # Both off the traced diameters' strips: a lone diameter's sand fills only its own two
     # sectors (held-out bolted0011).
-    off_lines = lines
+    # (a level: every fourth pixel each way is plenty, as segment's statistics)
+    ls, es = lines[::4, ::4], E[::4, ::4]
+    cs, Rs = (0.25 * float(center_px[0]), 0.25 * float(center_px[1])), 0.25 * R
     if diameters:
         ang = np.deg2rad([d.angle_deg for d in diameters])
-        yy, xx = np.nonzero(lines)
-        yy, xx = yy[::2], xx[::2]                   # (a level: half the pixels are plenty)
-        dx, dy = xx - float(center_px[0]), yy - float(center_px[1])
-        dist = np.min(np.abs(dx[:, None] * np.sin(ang)[None] - dy[:, None] * np.cos(ang)[None]), axis=1)
-        off_lines = np.zeros_like(lines)
-        keep = dist > 1.2 * width * R
-        off_lines[yy[keep], xx[keep]] = True
+        yy, xx = np.nonzero(ls)
+        dist = np.min(np.abs((xx - cs[0])[:, None] * np.sin(ang)[None] -
+                             (yy - cs[1])[:, None] * np.cos(ang)[None]), axis=1)
+        keep = dist > 1.2 * width * Rs
+        ls = np.zeros_like(ls)
+        ls[yy[keep], xx[keep]] = True
     r_min = None if bolt is None else bolt + width
-    sector_level = _sector_line_level(E, off_lines, center_px, R, r_min, circle_level)
-    plain_off = _sector_line_level(E, off_lines, center_px, R, r_min, circle_level, n_sectors=1)
+    sector_level = _sector_line_level(es, ls, cs, Rs, r_min, circle_level)
+    plain_off = _sector_line_level(es, ls, cs, Rs, r_min, circle_level, n_sectors=1)
     if min(circle_level, plain_off) > LINE_LEVEL_HEAP_RATIO * sector_level:
         circle_level = sector_level
 
