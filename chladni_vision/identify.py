@@ -100,6 +100,16 @@ ORDER_AND_PAIR_SHARE = 0.5
 #: confidence falls linearly to x0.5 at identify's max_ellipticity, where the pattern is
 #: not_a_single_mode, so that there is no cliff at the cut.
 ELLIPTICITY_SOFT = 0.05
+#: Every single mode's nodal set is point-symmetric (u(r, theta + 180) = +-u(r, theta)), so the
+#: sand's angular profile is 180-degree periodic: its power lies in the even harmonics; odd
+#: power is lopsided sand, glare, gaps in powder mounds or an off-centre pattern. For m = 1 the
+#: mode's own comb family IS the even harmonics, so an m = 1 reading rests on nothing else, and
+#: when the even share (Measurement.point_symmetry) is near or below the odd one (0.5) a 2-tooth
+#: comb fitted a lopsided profile as well as a diameter: confidence x FLOOR + (1 - FLOOR)
+#: clip((S - LO) / (HI - LO), 0, 1). Right m = 1 answers on the dev and quick renders: S >= 0.64
+#: (every one but three >= 0.7); wrong ones 0.26-0.66 (quick bolted0002, powder rings of a
+#: centre-held (0, 4) with glare across them, read (1, 4) at 0.99: S 0.42).
+SYMMETRY_LO, SYMMETRY_HI, SYMMETRY_FLOOR = 0.5, 0.65, 0.15
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
 #: not_a_single_mode (verify.two_mode_fit). With the templates drawn at the right radii, right
@@ -169,7 +179,9 @@ class Measurement:
     (None = not measured); particles: "nodes" / "antinodes";
     lone_doubt: geometry's doubt (0..1) about a lone diameter;
     annulus_m_scores: (K annuli, max_m) comb correlations per annulus, column m - 1 for m
-    diameters (geometry's details["angular_scores_per_annulus"]; None = not measured).
+    diameters (geometry's details["angular_scores_per_annulus"]; None = not measured);
+    point_symmetry: share of the angular profile's non-constant power in its even harmonics
+    (:func:`point_symmetry`; None = not measured).
     """
 
     m_scores: dict = field(default_factory=dict)
@@ -189,6 +201,7 @@ class Measurement:
     lone_doubt: float | None = None
     annulus_m_scores: np.ndarray | None = None
     hub_band_over_a: np.ndarray | None = None
+    point_symmetry: float | None = None
 
     def __post_init__(self):
         r = np.atleast_1d(np.asarray(self.radii_over_a, dtype=float)).ravel()
@@ -237,6 +250,11 @@ class Measurement:
                 raise ValueError(f"annulus_m_scores: expected a finite (annuli, max_m) array, got shape {a.shape}")
             else:
                 self.annulus_m_scores = a
+        if self.point_symmetry is not None:
+            v = float(self.point_symmetry)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"point_symmetry: {self.point_symmetry!r} is not a share in [0, 1]")
+            self.point_symmetry = v
         if self.lone_doubt is not None:
             d = float(self.lone_doubt)
             self.lone_doubt = min(1.0, max(0.0, d)) if math.isfinite(d) else None
@@ -313,6 +331,7 @@ class Measurement:
                    particles=getattr(geom, "particles", "nodes"),
                    lone_doubt=_lone_doubt(getattr(geom, "details", None)),
                    annulus_m_scores=_annulus_scores(getattr(geom, "details", None)),
+                   point_symmetry=point_symmetry(getattr(geom, "angular_profile", None)),
                    rim_band_over_a=[float(v) for v in ((getattr(geom, "details", None) or {})
                                                        .get("rim_band_circles_over_a") or [])
                                     if v is not None and 0 < float(v) < 1.2],
@@ -696,6 +715,37 @@ def residual_factor(rms_over_a: float) -> float:
     return 1.0 - (1.0 - RESIDUAL_FLOOR) * min(1.0, max(0.0, x))
 
 
+def point_symmetry(angular_profile) -> float | None:
+    """Share of an angular profile's non-constant power in its even harmonics (1 for a profile
+    that repeats every 180 degrees, as a single mode's nodal lines do; 0.5 for noise).
+
+    angular_profile: (2, N) rows theta, value over 360 degrees (geometry's
+    ``angular_profile``) or the (N,) values; NaN samples (off the plate) are filled by circular
+    interpolation. None when fewer than 8 finite samples or a flat profile."""
+    if angular_profile is None:
+        return None
+    a = np.asarray(angular_profile, dtype=float)
+    v = a[-1] if a.ndim == 2 else a.ravel()
+    ok = np.isfinite(v)
+    if ok.sum() < 8:
+        return None
+    idx = np.arange(len(v))
+    v = np.interp(idx, idx[ok], v[ok], period=len(v))
+    power = np.abs(np.fft.rfft(v - v.mean())) ** 2
+    power[0] = 0.0
+    total = float(power.sum())
+    if not total > 0:
+        return None
+    return float(power[0::2].sum() / total)
+
+
+def symmetry_factor(symmetry: float) -> float:
+    """Confidence factor in [SYMMETRY_FLOOR, 1] of an m = 1 reading for the point symmetry of
+    its angular profile (see SYMMETRY_LO)."""
+    x = (float(symmetry) - SYMMETRY_LO) / (SYMMETRY_HI - SYMMETRY_LO)
+    return SYMMETRY_FLOOR + (1.0 - SYMMETRY_FLOOR) * min(1.0, max(0.0, x))
+
+
 def other_order_lead(annulus_m_scores, m: int) -> float | None:
     """How much better than m another angular order fits the sand, in the second-best annulus.
 
@@ -884,6 +934,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         fit *= M_UNSEEN_FACTOR
     if best_m == 1 and meas.lone_doubt:
         fit *= 1.0 - LONE_DOUBT_WEIGHT * meas.lone_doubt
+    if best_m == 1 and meas.point_symmetry is not None:
+        fit *= symmetry_factor(meas.point_symmetry)
     # The angular order changes with the radius: not one separable mode (or not this m).
     order_lead = other_order_lead(meas.annulus_m_scores, best_m)
     if order_lead is not None and order_lead > 0:

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from chladni_vision import physics
-from chladni_vision.identify import (FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
-                                     contrast_factor, identify, other_order_lead, radii_vouch,
-                                     residual_factor)
+from chladni_vision.identify import (SYMMETRY_FLOOR, FREE_EDGE_MODELS, NODAL_RIM_MODELS, Identification, Measurement,
+                                     contrast_factor, identify, other_order_lead, point_symmetry,
+                                     radii_vouch, residual_factor, symmetry_factor)
 
 SIGMA = 0.004  # radius noise put in, in plate radii (about what a 1200 px top view gives)
 
@@ -679,3 +679,53 @@ def test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident():
     ok = identify(meas(np.array(physics.get_mode("free-membrane", 6, 4).circle_radii_over_a), band=(), rim=0.1))
     assert (ok.model, ok.m, ok.n) == ("free-membrane", 6, 4) and ok.residual_over_a < 0.001
     assert ok.confidence > 0.9
+
+
+def test_point_symmetry_is_the_even_harmonics_share_of_the_angular_profile():
+    th = np.arange(720) * (2 * np.pi / 720)
+    # a diameter (two lines 180 degrees apart) repeats every 180 degrees: all power even
+    diameter = np.exp(-0.5 * (np.angle(np.exp(1j * th)) / 0.05) ** 2) \
+        + np.exp(-0.5 * (np.angle(np.exp(1j * (th - np.pi))) / 0.05) ** 2)
+    assert point_symmetry(np.vstack([np.rad2deg(th), diameter])) == pytest.approx(1.0, abs=1e-9)
+    # sand heaped on one side only: the lopsided part is odd
+    lopsided = np.clip(np.cos(th), 0.0, None)
+    # (a half-wave rectified cosine: variance 1/4 - 1/pi^2, of which its odd part cos / 2 holds 1/8)
+    even = 1 / 8 - 1 / np.pi ** 2
+    assert point_symmetry(lopsided) == pytest.approx(even / (even + 1 / 8), abs=0.005)
+    assert point_symmetry(np.cos(th)) == pytest.approx(0.0, abs=1e-9)
+    # samples off the plate (NaN) are filled; a flat or empty profile says nothing
+    holed = diameter.copy()
+    holed[100:110] = np.nan
+    assert point_symmetry(holed) == pytest.approx(1.0, abs=0.01)
+    assert point_symmetry(np.ones(360)) is None and point_symmetry(None) is None
+    assert point_symmetry(np.full(360, np.nan)) is None
+
+
+def test_a_lopsided_m1_reading_is_not_confident_and_other_m_are_not_touched():
+    """Quick bolted0002: powder rings of a centre-held (0, 4) with glare across them gave a
+    2-tooth comb (0.42) and (1, 4) at 0.99, with an angular profile whose odd power (0.58)
+    exceeded its even power: no diameter is point-symmetric like that."""
+    rng = np.random.default_rng(11)
+    _, meas = _measure("centre-held-plate", 1, 3, rng, m_weight=0.45)
+    meas.point_symmetry = 0.9
+    clean = identify(meas)
+    assert clean and (clean.m, clean.n) == (1, 3)
+    meas.point_symmetry = 0.42
+    lopsided = identify(meas)
+    assert (lopsided.m, lopsided.n) == (1, 3)
+    assert lopsided.confidence == pytest.approx(SYMMETRY_FLOOR * clean.confidence, rel=1e-6)
+    assert symmetry_factor(0.575) == pytest.approx(0.575, abs=1e-9)
+    assert symmetry_factor(0.7) == 1.0
+    # m = 2 lives in the even harmonics too but is not judged by them here
+    _, meas2 = _measure("centre-held-plate", 2, 2, rng)
+    meas2.point_symmetry = None
+    plain2 = identify(meas2)
+    meas2.point_symmetry = 0.3
+    assert identify(meas2).confidence == pytest.approx(plain2.confidence, rel=1e-9)
+    # from_geometry measures it on geometry's angular profile
+    th = np.arange(0.0, 360.0, 0.5)
+    geom = _duck_geometry([0.5], 1, {1: 0.8, 0: 0.1, 2: 0.3}, rim_is_nodal=False, centre_blob=False)
+    geom.angular_profile = np.vstack([th, np.cos(np.deg2rad(th)) + 2.0])
+    assert Measurement.from_geometry(geom).point_symmetry == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="point_symmetry"):
+        Measurement(m_scores={1: 1}, point_symmetry=1.5)
