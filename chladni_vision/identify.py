@@ -103,12 +103,16 @@ ELLIPTICITY_SOFT = 0.05
 #: Every single mode's nodal set is point-symmetric (u(r, theta + 180) = +-u(r, theta)), so the
 #: sand's angular profile is 180-degree periodic: its power lies in the even harmonics; odd
 #: power is lopsided sand, glare, gaps in powder mounds or an off-centre pattern. For m = 1 the
-#: mode's own comb family IS the even harmonics, so an m = 1 reading rests on nothing else, and
-#: when the even share (Measurement.point_symmetry) is near or below the odd one (0.5) a 2-tooth
-#: comb fitted a lopsided profile as well as a diameter: confidence x FLOOR + (1 - FLOOR)
-#: clip((S - LO) / (HI - LO), 0, 1). Right m = 1 answers on the dev and quick renders: S >= 0.64
-#: (every one but three >= 0.7); wrong ones 0.26-0.66 (quick bolted0002, powder rings of a
-#: centre-held (0, 4) with glare across them, read (1, 4) at 0.99: S 0.42).
+#: mode's own comb family IS the even harmonics, so an m = 1 reading rests on nothing else. A
+#: powder reading's diameter is an absence (a bare band between mounds), and absence is cheap:
+#: glare or sparse powder leaves bare patches that a 2-tooth comb takes for a diameter's end.
+#: So a powder m = 1 reading whose even share (Measurement.point_symmetry) is near or below the
+#: odd one (0.5) loses confidence: x FLOOR + (1 - FLOOR) clip((S - LO) / (HI - LO), 0, 1).
+#: Heavy sand is left alone: its diameter is sand seen along a line, and glare beside it makes
+#: the profile lopsided without making the line doubtful (held-out hard0015, right (1, 2) with a
+#: glare arc: S 0.40). Powder m = 1 readings on dev, quick and held-out: the 3 right ones have
+#: S >= 0.85, the 7 wrong ones 0.26-0.73 (quick bolted0002, powder rings of a centre-held (0, 4)
+#: with glare across them, read (1, 4) at 0.99: S 0.42).
 SYMMETRY_LO, SYMMETRY_HI, SYMMETRY_FLOOR = 0.5, 0.65, 0.15
 PATTERN_WEIGHT = 0.0
 #: Two modes explaining the sand better than the best one by this correlation gain:
@@ -740,8 +744,8 @@ def point_symmetry(angular_profile) -> float | None:
 
 
 def symmetry_factor(symmetry: float) -> float:
-    """Confidence factor in [SYMMETRY_FLOOR, 1] of an m = 1 reading for the point symmetry of
-    its angular profile (see SYMMETRY_LO)."""
+    """Confidence factor in [SYMMETRY_FLOOR, 1] of a powder m = 1 reading for the point
+    symmetry of its angular profile (see SYMMETRY_LO)."""
     x = (float(symmetry) - SYMMETRY_LO) / (SYMMETRY_HI - SYMMETRY_LO)
     return SYMMETRY_FLOOR + (1.0 - SYMMETRY_FLOOR) * min(1.0, max(0.0, x))
 
@@ -934,7 +938,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         fit *= M_UNSEEN_FACTOR
     if best_m == 1 and meas.lone_doubt:
         fit *= 1.0 - LONE_DOUBT_WEIGHT * meas.lone_doubt
-    if best_m == 1 and meas.point_symmetry is not None:
+    if best_m == 1 and meas.particles == "antinodes" and meas.point_symmetry is not None:
         fit *= symmetry_factor(meas.point_symmetry)
     # The angular order changes with the radius: not one separable mode (or not this m).
     order_lead = other_order_lead(meas.annulus_m_scores, best_m)

@@ -701,12 +701,13 @@ def test_point_symmetry_is_the_even_harmonics_share_of_the_angular_profile():
     assert point_symmetry(np.full(360, np.nan)) is None
 
 
-def test_a_lopsided_m1_reading_is_not_confident_and_other_m_are_not_touched():
+def test_a_lopsided_powder_m1_reading_is_not_confident_and_others_are_not_touched():
     """Quick bolted0002: powder rings of a centre-held (0, 4) with glare across them gave a
     2-tooth comb (0.42) and (1, 4) at 0.99, with an angular profile whose odd power (0.58)
     exceeded its even power: no diameter is point-symmetric like that."""
     rng = np.random.default_rng(11)
     _, meas = _measure("centre-held-plate", 1, 3, rng, m_weight=0.45)
+    meas.particles = "antinodes"
     meas.point_symmetry = 0.9
     clean = identify(meas)
     assert clean and (clean.m, clean.n) == (1, 3)
@@ -716,6 +717,11 @@ def test_a_lopsided_m1_reading_is_not_confident_and_other_m_are_not_touched():
     assert lopsided.confidence == pytest.approx(SYMMETRY_FLOOR * clean.confidence, rel=1e-6)
     assert symmetry_factor(0.575) == pytest.approx(0.575, abs=1e-9)
     assert symmetry_factor(0.7) == 1.0
+    # heavy sand's diameter is sand seen along a line: a glare-lopsided profile leaves it alone
+    meas.particles = "nodes"
+    heavy = identify(meas)
+    meas.point_symmetry = 0.9
+    assert heavy.confidence == pytest.approx(identify(meas).confidence, rel=1e-9)
     # m = 2 lives in the even harmonics too but is not judged by them here
     _, meas2 = _measure("centre-held-plate", 2, 2, rng)
     meas2.point_symmetry = None
