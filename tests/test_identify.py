@@ -616,8 +616,9 @@ def test_order_change_and_a_better_pair_together_are_not_a_single_mode():
     assert weak and (weak.m, weak.n) == (4, 2)
 
 
-@pytest.mark.parametrize("contrast,factor", [(None, 1.0), (float("nan"), 1.0), (1.0, 0.5), (1.3, 0.5),
-                                             (1.5, 0.5), (1.65, 0.7), (1.8, 1.0), (12.0, 1.0)])
+@pytest.mark.parametrize("contrast,factor", [(None, 1.0), (float("nan"), 1.0), (1.0, 0.3), (1.3, 0.3),
+                                             (1.4, 0.3), (1.476, 0.352), (1.5, 0.4), (1.65, 0.7),
+                                             (1.8, 1.0), (12.0, 1.0)])
 def test_contrast_factor_follows_how_clearly_the_sand_stands_off_the_plate(contrast, factor):
     assert contrast_factor(contrast) == pytest.approx(factor, abs=1e-9)
 
@@ -639,13 +640,13 @@ def test_pipeline_confidence_carries_the_segmentation_contrast(monkeypatch):
     c = float(st.sand.details["contrast"])
     assert st.result.status == "ok" and c > idmod.CONTRAST_CLEAR
     assert st.result.confidence == pytest.approx(st.identification.confidence, abs=1e-4)
-    # the same photo, judged as if its sand stood only just off the plate: half the confidence,
-    # the same answer
+    # the same photo, judged as if its sand stood only just off the plate: the floor's share of
+    # the confidence, the same answer
     monkeypatch.setattr(idmod, "CONTRAST_NO_SAND", c - 0.01)
     monkeypatch.setattr(idmod, "CONTRAST_CLEAR", c + 10.0)
     weak = run_stages(photo, sc.rig).result
     assert (weak.status, weak.m, weak.n) == ("ok", st.result.m, st.result.n)
-    assert weak.confidence == pytest.approx(0.5 * st.identification.confidence, abs=1e-4)
+    assert weak.confidence == pytest.approx(idmod.CONTRAST_FLOOR * st.identification.confidence, abs=1e-4)
 
 
 @pytest.mark.parametrize("rms,factor", [(0.0, 1.0), (0.004, 1.0), (0.008, 0.65), (0.012, 0.3), (0.05, 0.3)])
