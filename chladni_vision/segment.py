@@ -923,6 +923,7 @@ def _polarity_features(dens, plate, center, Rs, valid=None) -> dict:
     c = (float(center[0]), float(center[1]))
     P = cv2.warpPolar(np.ascontiguousarray(dens, np.float32), (100, 360), c, Rs, flags)
     out_h = _angular_harmonics(P)
+    out_h["centre_anisotropy"] = _centre_anisotropy(P)
     P = P.reshape(72, 5, 50, 2).mean(axis=(1, 3))
     V = _polar_valid(plate, c, Rs) if valid is None else valid
     r = (np.arange(50) + 0.5) / 50
@@ -989,6 +990,36 @@ def _angular_harmonics(P) -> dict:
             "harmonic_coherence": float(np.abs(F[:, k].sum()) / max(np.abs(F[:, k]).sum(), 1e-12))}
 
 
+#: m = 0 powder (segment's radial_mounds test): a pattern with little angular structure
+#: (angular_fraction below RADIAL_ANGULAR_FRACTION, ray_continuity below RADIAL_RAY_CONTINUITY:
+#: no diameter runs from the centre to the rim), a heap at the centre (centre_ratio at least
+#: CENTRE_MOUND_RATIO) that is round (centre_anisotropy below CENTRE_MOUND_ANISOTROPY: not the
+#: stripe of a nodal diameter through the centre), and, the centre heap counted as a ring, rings
+#: no wider than CENTRE_RING_DUTY_MAX of their spacing (mounds with bare nodal circles between).
+RADIAL_ANGULAR_FRACTION = 0.15
+RADIAL_RAY_CONTINUITY = 0.1
+CENTRE_MOUND_RATIO = 1.5
+CENTRE_MOUND_ANISOTROPY = 0.25
+CENTRE_RING_DUTY_MAX = 0.6
+#: _ring_duty(with_centre=True) pools the radial profile within this radius (over a).
+CENTRE_POOL_OVER_A = 0.05
+#: Annulus (r/a) round the centre whose angular profile _centre_anisotropy reads.
+CENTRE_DISC_OVER_A = (0.02, 0.10)
+
+
+def _centre_anisotropy(P) -> float:
+    """|2nd angular harmonic| over the mean of the density in the annulus CENTRE_DISC_OVER_A of a
+    (360 angle x 100 radius) polar warp: how far the sand at the centre is a stripe rather than a
+    round heap. A nodal diameter through the centre (heavy sand, m >= 1) is two opposite pulses
+    round the annulus (0.5 for a line 0.05 a wide; 0.25-0.6 on the benchmarks' heavy-sand m = 1
+    photos); powder's centre mound of an m = 0 mode (J_0 has its maximum there) and the blob
+    where high-m lines merge are round (~0-0.1)."""
+    n = P.shape[1]
+    prof = P[:, int(CENTRE_DISC_OVER_A[0] * n):int(CENTRE_DISC_OVER_A[1] * n)].mean(axis=1)
+    F = np.fft.rfft(prof)
+    return float(np.abs(F[2]) / max(abs(F[0].real), 1e-12))
+
+
 def smooth_mounds(feats: dict) -> bool:
     """Whether an angular pattern's profile is powder's smooth mounds (:func:`_angular_harmonics`):
     an even k >= 4 (m >= 2: with m = 1 a lopsided light or an uneven ring also makes k = 2), a
@@ -1002,7 +1033,7 @@ def smooth_mounds(feats: dict) -> bool:
                 and feats.get("harmonic_coherence", 0.0) >= MOUND_HARMONIC_COHERENCE)
 
 
-def _ring_duty(dens, plate, center, R, step: float = 0.005):
+def _ring_duty(dens, plate, center, R, step: float = 0.005, *, with_centre: bool = False):
     """Width over spacing of the rings of the radial density profile: (duty, rings).
 
     The profile is the mean density in rings 0.005 a wide (0.04..0.95 a, every second pixel);
@@ -1011,6 +1042,11 @@ def _ring_duty(dens, plate, center, R, step: float = 0.005):
     NaN with fewer than two rings. A heavy-sand nodal circle is as narrow as the sand makes it
     (0.1-0.2 of the spacing), a powder mound fills a large part of the gap between two nodal
     circles (>= 0.25): the physical difference between the two kinds of ring.
+
+    ``with_centre``: the profile starts at the centre and is mirrored about it, so that a heap
+    at the centre (powder's mound of an m = 0 mode) counts as a ring at r = 0 with its full
+    width (both sides), spaced from the next ring by that ring's radius; NaN when the centre
+    is no peak of the profile.
     """
     from scipy.signal import find_peaks
 
@@ -1022,7 +1058,7 @@ def _ring_duty(dens, plate, center, R, step: float = 0.005):
     k = np.minimum((r / step).astype(np.int64), nb - 1)
     cnt = np.bincount(k, minlength=nb)
     tot = np.bincount(k, weights=d[ok], minlength=nb)
-    lo, hi = int(0.04 / step), int(0.95 / step)
+    lo, hi = (0 if with_centre else int(0.04 / step)), int(0.95 / step)
     cnt, tot = cnt[lo:hi], tot[lo:hi]
     if (cnt > 0).sum() < 0.5 * len(cnt):
         return float("nan"), 0
@@ -1030,11 +1066,28 @@ def _ring_duty(dens, plate, center, R, step: float = 0.005):
     span = float(prof.max() - prof.min())
     if span <= 0:
         return float("nan"), 0
+    n0 = len(prof) if with_centre else 0
+    if with_centre:
+        # (the innermost rings hold a handful of pixels: pooled within CENTRE_POOL_OVER_A, so
+        # that grain noise does not split a heap into two peaks either side of the centre)
+        c0 = max(1, int(round(CENTRE_POOL_OVER_A / step)))
+        prof[:c0] = tot[:c0].sum() / max(cnt[:c0].sum(), 1)
+        prof = np.r_[prof[::-1], prof]          # bin centres at +-(i + 0.5) step
     pk, pr = find_peaks(prof, prominence=0.25 * span, distance=int(round(0.04 / step)), width=0,
                         rel_height=0.5)
+    if with_centre:
+        # the right half's peaks, and a centre one (which find_peaks puts at n0 - 1 of its
+        # two-bin plateau) at r = 0
+        keep = pk >= n0 - 1
+        pos = np.where(pk[keep] <= n0, 0.0, pk[keep] - n0 + 0.5)
+        if not (len(pos) and pos[0] == 0.0):
+            return float("nan"), int(len(pos))     # no heap at the centre
+        pk, widths = pos, pr["widths"][keep]
+    else:
+        widths = pr["widths"]
     if len(pk) < 2:
         return float("nan"), int(len(pk))
-    return float(np.median(pr["widths"]) / np.median(np.diff(pk))), int(len(pk))
+    return float(np.median(widths) / np.median(np.diff(pk))), int(len(pk))
 
 
 @functools.lru_cache(maxsize=4)
@@ -1264,6 +1317,23 @@ def segment(top_image, center_px, radius_px, *, rim_margin: float = 0.015,
         particles = "antinodes" if mounds or (physics_says and (compact > 0.2 or width_over_a > 0.055)) \
             else "nodes"
         details["smooth_mounds"] = mounds
+        if particles == "nodes" and feats["angular_fraction"] < RADIAL_ANGULAR_FRACTION \
+                and feats["ray_continuity"] < RADIAL_RAY_CONTINUITY \
+                and feats["centre_ratio"] >= CENTRE_MOUND_RATIO \
+                and feats["centre_anisotropy"] < CENTRE_MOUND_ANISOTROPY:
+            # m = 0 powder (radial_mounds) whose uneven heaping or stray grains gave it some
+            # angular variance: a round heap at the centre, where J_0 has its maximum, heavy
+            # sand leaves an m = 0 plate bare and every m >= 1 mode has a node. The shape must
+            # be a mound's on both counts, compact and wide (the evidence is weaker than the ray
+            # test's: quick grid0061, heavy sand (8, 5) round a bolt, compactness 0.08, width
+            # 0.063 a), and the heap and the rings round it mounds of one mode, with a bare
+            # nodal circle between each two (a sand cloud merging with a centre bolt is not:
+            # dev bolted0024, heavy sand, duty 0.8). Narrow rings still overrule (below).
+            cd, cn = _ring_duty(dens, plate, (cxs, cys), Rs, with_centre=True)
+            details.update(centre_ring_duty=cd, centre_n_rings=cn)
+            if compact > 0.2 and width_over_a > 0.055 and not (cn >= 2 and cd > CENTRE_RING_DUTY_MAX):
+                particles = "antinodes"
+                details["radial_mounds"] = True
         if particles == "antinodes":    # (only then can the rings overrule: ~2 ms spared)
             duty, n_rings = _ring_duty(dens, plate, (cxs, cys), Rs)
             details.update(ring_duty=duty, n_rings=n_rings)

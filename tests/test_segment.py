@@ -83,8 +83,9 @@ def test_coloured_sand_of_the_plate_brightness_needs_colour():
 @pytest.mark.parametrize("model,m,n", [
     ("clamped-membrane", 1, 2),
     pytest.param("clamped-membrane", 0, 2, marks=pytest.mark.xfail(strict=True, reason=(
-        "open: polarity is decided on the block background, which takes in the wide central "
-        "powder mound of an m = 0 mode, so the centre test cannot see it"))),
+        "open: the test bed's centre heap is a solid disc ~0.5 a across (|u|^6 of J_0), which "
+        "the block background and even the 0.35 a envelope take in (centre density 0.0 x the "
+        "mean on both), so neither the m = 0 centre test nor radial_mounds can see it"))),
     pytest.param("free-plate", 2, 1, marks=pytest.mark.xfail(strict=True, reason=(
         "open: the block background takes in most of the mounds (mask 4 % of the plate), so the "
         "shape test vetoes the physics test; these mounds are also sharply peaked (the test "
@@ -453,3 +454,76 @@ def test_block_median_is_ndimage_median_filter(k):
             want = ndimage.median_filter(x.astype(dt), size=k, mode="nearest")
             got = _block_median(x.astype(dt), k)
             assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+# ------------------------------------------------------------------ m = 0 powder: the centre heap
+
+def _lopsided_m0_powder(size=400, tilt=2.0, stray=0.15, n_grains=10000, seed=0):
+    """Powder of a simply supported (0, 1) mode: a heap at the centre (J_0's maximum) and a mound
+    ring at ~0.7 a, heaped unevenly round the ring ((1 + cos theta)^tilt: a plate driven a little
+    off level), with stray grains everywhere. Returns (grey uint8, centre, radius)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    R, c = 0.42 * size, (size - 1) / 2
+    yy, xx = np.mgrid[:size, :size]
+    x, y = (xx - c) / R, (yy - c) / R
+    r, th = np.hypot(x, y), np.arctan2(y, x)
+    on = r < 1
+    p = (np.exp(-(r / 0.09) ** 2) + np.exp(-((r - 0.7) / 0.08) ** 2) * (1 + np.cos(th)) ** tilt) * on
+    p = (1 - stray) * p / p.sum() + stray * on / on.sum()
+    idx = rng.choice(p.size, n_grains, p=p.ravel())
+    canvas = np.zeros(p.size, np.float32)
+    np.add.at(canvas, idx, 1.0)
+    cover = 1 - np.exp(-cv2.GaussianBlur(canvas.reshape(p.shape), (0, 0), 0.7) * 2.0)
+    img = np.where(on, 45.0, 90.0) + 165.0 * cover * on + rng.normal(0, 3, p.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), (c, c), R
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_m0_powder_heap_at_the_centre_is_mounds(seed):
+    # Uneven powder round the ring gives the pattern some angular variance (angular_fraction
+    # > 0.05) and stray grains make the rays look continuous enough (> 0.06), so the m >= 1 ray
+    # test says "lines"; the round heap at the centre, where heavy sand leaves an m = 0 plate
+    # bare and where every m >= 1 mode has a node, says powder.
+    img, c, R = _lopsided_m0_powder(seed=seed)
+    sm = segment(img, c, R)
+    d = sm.details
+    assert 0.05 < d["angular_fraction"] < 0.15 and d["ray_continuity"] > 0.06
+    assert d["centre_ratio"] > 3.0 and d["centre_anisotropy"] < 0.15
+    assert d.get("radial_mounds") and sm.particles == "antinodes"
+
+
+def test_ring_duty_counts_a_heap_at_the_centre():
+    from chladni_vision.segment import _ring_duty
+
+    size, R = 400, 160.0
+    c = ((size - 1) / 2, (size - 1) / 2)
+    yy, xx = np.mgrid[:size, :size]
+    r = np.hypot(xx - c[0], yy - c[1]) / R
+    plate = r < 0.98
+    sig = 0.06
+    heap, ring = np.exp(-0.5 * (r / sig) ** 2), np.exp(-0.5 * ((r - 0.6) / sig) ** 2)
+    dens = ((heap + ring) * plate).astype(np.float32)
+    duty, rings = _ring_duty(dens, plate, c, R, with_centre=True)
+    # the heap counts as a ring at r = 0, as wide as its full width at half height (2.355 sigma,
+    # both sides of the centre), spaced 0.6 a from the ring
+    assert rings == 2 and abs(duty - 2.355 * sig / 0.6) < 0.02
+    assert np.isnan(_ring_duty(dens, plate, c, R)[0])          # (one ring without the heap)
+    duty, rings = _ring_duty((ring * plate).astype(np.float32), plate, c, R, with_centre=True)
+    assert np.isnan(duty)                                       # no heap at the centre
+
+
+def test_centre_anisotropy_tells_a_diameter_from_a_heap():
+    from chladni_vision.segment import _polarity_features
+
+    size, R = 400, 160.0
+    c = ((size - 1) / 2, (size - 1) / 2)
+    yy, xx = np.mgrid[:size, :size]
+    x, y = (xx - c[0]) / R, (yy - c[1]) / R
+    plate = np.hypot(x, y) < 0.98
+    line = (np.abs(x * np.sin(0.4) - y * np.cos(0.4)) < 0.025) & plate     # 0.05 a wide
+    heap = np.exp(-0.5 * (np.hypot(x, y) / 0.06) ** 2) * plate
+    a_line = _polarity_features(line.astype(np.float32), plate, c, R)["centre_anisotropy"]
+    a_heap = _polarity_features(heap.astype(np.float32), plate, c, R)["centre_anisotropy"]
+    assert a_line > 0.4 and a_heap < 0.05
