@@ -67,6 +67,11 @@ SUITES = {
     "fresh": [("bench_easy", {"seed": 972, "count": 40}), ("bench_hard", {"seed": 973, "count": 40}),
               ("bench_rim", {"seed": 974, "count": 40}), ("bench_bolted", {"seed": 975, "count": 40}),
               ("bench_superpos", {"seed": 976, "count": 16})],
+    # Fresh was looked at in the fourth round (its misses read by category): fresh2 is the new
+    # unseen set, for the final confirmation only.
+    "fresh2": [("bench_easy", {"seed": 992, "count": 40}), ("bench_hard", {"seed": 993, "count": 40}),
+               ("bench_rim", {"seed": 994, "count": 40}), ("bench_bolted", {"seed": 995, "count": 40}),
+               ("bench_superpos", {"seed": 996, "count": 16})],
     # A larger development set (seeds 982-986, 60 per group): tune here on many photos at once,
     # so a rule must help a group, not one photo; confirm on heldout and fresh.
     "dev": [("bench_easy", {"seed": 982, "count": 60}), ("bench_hard", {"seed": 983, "count": 60}),
@@ -845,6 +850,8 @@ def main(argv=None) -> int:
                       help="the quick suite's groups with other seeds (~180 photos): confirm what quick tuned")
     size.add_argument("--fresh", dest="suite", action="store_const", const="fresh",
                       help="the same groups with seeds never tuned on (~180 photos): a final check")
+    size.add_argument("--fresh2", dest="suite", action="store_const", const="fresh2",
+                      help="seeds 992-996 (~180 photos), unseen: the final check since fresh was read")
     size.add_argument("--dev", dest="suite", action="store_const", const="dev",
                       help="a larger development set (~260 photos, seeds 982-986): tune here")
     size.add_argument("--tiny", dest="suite", action="store_const", const="tiny",
