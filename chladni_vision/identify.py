@@ -93,6 +93,13 @@ ORDER_WEIGHT, ORDER_SPAN = 0.5, 0.1
 #: (order lead > 0) and a two-mode fit gaining at least this share of ``two_mode_gain``:
 #: not_a_single_mode. On both cached sets it flags 1 superposition and 6 wrong answers (all
 #: below 0.1 confidence) and no right one (the closest right answer gains 0.032 of 0.07).
+#: Heavy sand only: a powder reading's nodal lines are the midlines between wide mounds, which
+#: a second mode mixed in "corrects" more readily, and its per-annulus order is read off the
+#: same mound valleys, so the two signs are neither clean nor independent. On dev, quick and
+#: held-out (66 powder readings) right ones gain up to 0.058 (heavy sand: 95 % <= 0.02), the
+#: rule flagged one right powder answer (dev easy0041, free membrane (5, 2): gain 0.058, order
+#: lead 0.05) and no wrong one (every wrong powder reading with a lead > 0 gains >= 0.07 and is
+#: flagged by the two-mode rule itself); powder keeps the two-mode rule and its confidence factor.
 ORDER_AND_PAIR_SHARE = 0.5
 #: A single mode's nodal circles on a round plate are circles; an elliptical one shows a split
 #: pair (m and m +- 2 mixed), a plate that is not round or a skewed rectification. Above
@@ -992,6 +999,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         why.append(f"two modes, ({best_m},{best_n}) and ({two.second[0]},{two.second[1]}), explain the sand "
                    f"better than one (correlation {two.single:.2f} -> {two.pair:.2f})")
     if (two is not None and two.second is not None and order_lead is not None and order_lead > 0
+            and meas.particles != "antinodes"
             and ORDER_AND_PAIR_SHARE * two_mode_gain <= two.gain < two_mode_gain):
         why.append(f"the angular order changes with the radius and ({best_m},{best_n}) with "
                    f"({two.second[0]},{two.second[1]}) explains the sand better than one "

@@ -614,6 +614,15 @@ def test_order_change_and_a_better_pair_together_are_not_a_single_mode():
     assert both.alternatives[0]["m"] == 4 and both.confidence <= 0.1
     weak = identify(meas, two_mode=two(0.4 * TWO_MODE_GAIN))
     assert weak and (weak.m, weak.n) == (4, 2)
+    # Powder: its lines are midlines of wide mounds and its annulus orders come from the same
+    # mound valleys, so only the two-mode gain itself flags it (dev easy0041: gain 0.058).
+    meas.particles = "antinodes"
+    powder = identify(meas, two_mode=two(0.83 * TWO_MODE_GAIN))
+    assert powder and (powder.m, powder.n) == (4, 2)
+    meas.annulus_m_scores = _annuli(4, [None, None, None, None])
+    clean = identify(meas, two_mode=two(0.0))
+    assert powder.confidence == pytest.approx(clean.confidence * (1 - 0.5 * 0.83) * 0.5, rel=1e-6)
+    assert not identify(meas, two_mode=two(TWO_MODE_GAIN + 0.01))
 
 
 @pytest.mark.parametrize("contrast,factor", [(None, 1.0), (float("nan"), 1.0), (1.0, 0.3), (1.3, 0.3),
