@@ -49,3 +49,48 @@ def test_a_rim_broken_all_round_is_found_from_the_sand_region():
     err_mm = np.hypot(*np.subtract(rect.plate_center_px, r.truth["plate"]["center_px"])) * mm_per_px
     assert err_mm < 1.0
     assert abs(rect.plate_radius_px / r.truth["plate"]["radius_px"] - 1.0) < 0.005
+
+
+@pytest.mark.slow
+def test_sand_heaped_on_the_rim_is_no_shadow_crescent():
+    """Frontal, sand heaped inside the clamped rim of black steel: an ellipse along the sand's
+    edge, shifted 11 px, passed for the plate inside a hard shadow's outline (the outline, the
+    plate's own edge, was taken for plate + shadow: the rim ellipse 5.5 px off). The crescent
+    between them is grains, not the table darkened: the outline stays the rim."""
+    import cv2
+
+    from chladni_vision.rectify.rim import find_rim
+
+    r = _scene(0.0, 100)
+    grey = cv2.imdecode(np.frombuffer(r.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    fit = find_rim(grey)
+    assert fit, fit.reason
+    assert "crescent_shadow" not in fit.details and fit.details["crescent_roughness"] > 5.0
+    truth = r.truth["rim"]
+    assert np.hypot(*np.subtract(fit.ellipse[:2], truth["ellipse_center_px"])) < 1.0
+    assert abs(2 * fit.ellipse[2] / max(truth["ellipse_axes_px"]) - 1.0) < 0.005
+
+
+def test_crescent_roughness_tells_a_shadow_from_sand():
+    """A shadow's crescent is the table darkened (as smooth as it); sand is grains."""
+    from chladni_vision.rectify.rim import _crescent_roughness
+
+    rng = np.random.default_rng(3)
+    yy, xx = np.mgrid[0:240, 0:240]
+    table = 150.0 + 3.0 * rng.standard_normal((240, 240))
+    P, v = (120.0, 120.0, 80.0, 70.0, 20.0), (10.0, 4.0, 1.02)     # plate, its shadow's shift
+    S = (P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4])
+
+    def inside(e):
+        c, s = np.cos(np.radians(e[4])), np.sin(np.radians(e[4]))
+        u, w = (xx - e[0]) * c + (yy - e[1]) * s, -(xx - e[0]) * s + (yy - e[1]) * c
+        return (u / e[2]) ** 2 + (w / e[3]) ** 2 <= 1.0
+
+    crescent = inside(S) & ~inside(P)
+    shadow = np.where(inside(P), 40.0, np.where(crescent, table - 70.0, table))
+    sand = np.where(inside(P), 40.0, np.where(crescent, 40.0 + 180.0 * (rng.random((240, 240)) < 0.3),
+                                              table))
+    r_shadow = _crescent_roughness(np.clip(shadow, 0, 255).astype(np.uint8), P, v, 1.0)
+    r_sand = _crescent_roughness(np.clip(sand, 0, 255).astype(np.uint8), P, v, 1.0)
+    assert r_shadow < 1.5
+    assert r_sand > 5.0

@@ -868,6 +868,33 @@ def _crescent_is_shadow(img, P, v, n=180) -> float:
     return float(np.mean(table - crescent > tau))
 
 
+def _crescent_roughness(g, P, v, sx, n=1440) -> float:
+    """How grainy the crescent between plate P and its shadow (P moved by v[:2], scaled by
+    v[2]; reduced-image px, ``sx`` photo px per px) is against the table just beyond it, read on
+    the full-resolution photo ``g`` along the crescent's middle (as ``_band_roughness``). A
+    shadow is the table darkened: as smooth as the table (<= ~1.5); a crescent of sand heaped
+    on the plate's rim is grains (>> 1). inf when the crescent is too thin to read."""
+    Pf = _scale_ellipse(P, sx)
+    S = _scale_ellipse((P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4]), sx)
+    pts, nrm, _ = _ellipse_points(Pf, n)
+    d = ellipse_distance(S, pts)
+    cres = d < -3.0 * sx
+    if cres.sum() < 40:
+        return float("inf")
+    far = max(3.0 * sx, 0.04 * Pf[3])
+    h, w = g.shape
+    q_in = pts[cres] - 0.5 * d[cres, None] * nrm[cres]
+    q_out = pts[cres] - (d[cres, None] - far) * nrm[cres]
+    ok = (q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1)
+    if ok.sum() < 40:
+        return float("inf")
+
+    def spread(q):
+        return 1.4826 * float(np.median(np.abs(np.diff(_sample(g, q))))) + 1.0
+
+    return spread(q_in[ok]) / spread(q_out[ok])
+
+
 def e_fit_of(borders, e):
     """The fit of border e among ``borders`` (0 when it is not one of them)."""
     return max((b[1] for b in borders if b[0] is e or _same(b[0], e, 0.001)), default=0.0)
@@ -1038,10 +1065,15 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
                 # The plate's edge inside its shadow's outline may be no region border of its
                 # own (too weak a step on the lit side to be proposed): search for it from e.
                 found = _crescent_plate(E.img, best, chosen[1])
-                if found is not None and _credible_border(found[0]):
+                # A shadow is the table darkened, smooth like it; a grainy crescent is sand heaped
+                # on a clamped plate's rim, inside the outline: the outline is the plate.
+                rough = _crescent_roughness(g, *found[0][:1], found[1], sx) if found is not None else 0.0
+                if found is not None:
+                    details["crescent_roughness"] = rough
+                if found is not None and _credible_border(found[0]) and rough <= _MAX_RING_ROUGHNESS:
                     cb, v = found
                     details["crescent_shadow"] = {"fit": cb[1], "shift_px": [float(x * sx) for x in v[:2]],
-                                                  "scale": float(v[2])}
+                                                  "scale": float(v[2]), "roughness": rough}
                     hb = cb
                     P = cb[0]
                     crescent_shadow = (P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4])
