@@ -94,3 +94,22 @@ def test_crescent_roughness_tells_a_shadow_from_sand():
     r_sand = _crescent_roughness(np.clip(sand, 0, 255).astype(np.uint8), P, v, 1.0)
     assert r_shadow < 1.5
     assert r_sand > 5.0
+
+
+@pytest.mark.slow
+def test_the_border_the_sand_leads_to_at_30_deg_is_the_rim():
+    """(1, 3) at 30 deg: no edge arc leads to a credible border, the grainy region's outline
+    leads to the rim (fit 0.46, right to 1 px), but the sand heaped on the near side hides the
+    step on 10 % of the angles (sustained 0.90 < 0.95): no_plate. A border the sand led to that
+    holds the grainy region and parts two regions on >= 90 % of the angles is the plate."""
+    import cv2
+
+    from chladni_vision.rectify.rim import find_rim
+
+    r = _scene(30.0, 101, m=1, n=3)
+    grey = cv2.imdecode(np.frombuffer(r.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    fit = find_rim(grey)
+    assert fit and fit.details.get("sand_region_rim"), fit.reason
+    truth = r.truth["rim"]
+    assert np.hypot(*np.subtract(fit.ellipse[:2], truth["ellipse_center_px"])) < 1.5
+    assert abs(2 * fit.ellipse[2] / max(truth["ellipse_axes_px"]) - 1.0) < 0.005

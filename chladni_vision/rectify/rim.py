@@ -584,6 +584,14 @@ def _sand_region(img):
     return (float(x), float(y), 0.5 * float(A), 0.5 * float(B), float(th) % 180.0)
 
 
+def _holds(e, region) -> bool:
+    """Whether the grainy region's outline ``region`` is about e's: the sand lies on the plate,
+    so no larger than it (the outline is closed over 15 px: up to 10 % more area), and centred
+    on it to 10 % of its minor axis."""
+    return (region[2] * region[3] <= 1.1 * e[2] * e[3]
+            and math.hypot(region[0] - e[0], region[1] - e[1]) <= 0.1 * e[3])
+
+
 def _encloses_a_fair_border(b, borders) -> bool:
     """Whether broken border ``b`` (fit below _MIN_BORDER_INLIERS) holds a border that fits
     fairly, of at least a quarter of its area: then that one is the plate and ``b`` the outline
@@ -598,7 +606,7 @@ def _encloses_a_fair_border(b, borders) -> bool:
 def _credible_border(b) -> bool:
     """A region border (ellipse, fit, sustained, ...) that may be the plate's rim."""
     return (b[1] >= _MIN_BORDER_INLIERS and b[2] >= _MIN_SUSTAINED) or (
-        b[1] >= _MIN_BROKEN_FIT and b[2] >= _MIN_BROKEN_SUSTAINED)
+        b[1] >= _MIN_BROKEN_FIT and b[2] >= _MIN_BROKEN_SUSTAINED) or (len(b) > 4 and b[4] == "sand rim")
 
 
 def _region_borders(starts, img, rng, max_expand=6):
@@ -1002,8 +1010,18 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             # region's outline starts a border search.
             sr = _sand_region(small)
             if sr is not None and _credible_shape(sr, small.shape):
-                bounds += _region_borders([sr], E.img, np.random.default_rng(seed))
+                sand_bounds = _region_borders([sr], E.img, np.random.default_rng(seed))
+                bounds += sand_bounds
                 details["sand_region_start"] = True
+                if not any(_credible_border(b) for b in bounds):
+                    # The border the sand led to, broken by the sand heaped on the rim and
+                    # parting plate from table nearly all round (>= 0.9: at 30 deg the near
+                    # side's heap may hide the step), that holds the grainy region: the plate.
+                    sand_rim = [b for b in sand_bounds if b[1] >= _MIN_BROKEN_FIT and b[2] >= _MIN_BIG_SUSTAINED
+                                and _holds(b[0], sr)]
+                    if sand_rim:
+                        details["sand_region_rim"] = True
+                        bounds = [b + ("sand rim",) if any(b is o for o in sand_rim) else b for b in bounds]
         # Edges the old way (coverage by edge pixels, consistent polarity) that are region borders
         # too: a clamp ring's outer edge on a table of about its brightness is too weak for the
         # outermost-peak rule of _boundary, yet clean.
