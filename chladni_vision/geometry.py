@@ -837,6 +837,13 @@ _EVIDENCE_CACHE: dict = {}
 #: distance from a mound at which the evidence saturates.
 POWDER_OPEN_OF_WIDTH = 0.35
 POWDER_RAMP_OF_WIDTH = 2.0
+#: A powder heap at the centre (m = 0, see powder_evidence): the disc of this radius (over a)
+#: at least POWDER_CENTRE_HEAP_RATIO x as dense as the bare ring round it (the emptiest 0.02 a
+#: ring of 0.06-0.3 a, at its 90th percentile) and POWDER_CENTRE_HEAP_MIN_OF_THRESHOLD x the
+#: mound threshold.
+POWDER_CENTRE_HEAP_OVER_A = 0.04
+POWDER_CENTRE_HEAP_RATIO = 2.0
+POWDER_CENTRE_HEAP_MIN_OF_THRESHOLD = 0.25
 #: Beyond this radius (over a) powder against a free edge's rim (an antinode there) counts as a
 #: mound however thin the rim margin leaves it ...
 POWDER_RIM_BAND_OVER_A = 0.94
@@ -958,6 +965,32 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     mound = opened > t
     rim = r > POWDER_RIM_BAND_OVER_A
     mound[rim] |= raw[rim] > t
+    # The centre is an antinode of every m = 0 mode (J_0's maximum) and a node of every m >= 1
+    # one: a heap there is a mound however faint against the threshold (its extent: half height
+    # over the bare level round it) when it is ringed all round by bare plate (the nodal circle
+    # round an m = 0 heap; an m >= 1 mode has mounds in its sectors at every radius, the 90th
+    # percentile of each 0.02 a ring sees them), densest at its middle (a bolt, washer or clamp
+    # at the centre of a centre-held plate shines at its edge or is flat) and no mere sprinkle
+    # (>= POWDER_CENTRE_HEAP_MIN_OF_THRESHOLD of the threshold).
+    # (on the box round the centre that holds r < 0.3 a: a few percent of the grid)
+    x0, y0 = mo["m10"] / mo["m00"], mo["m01"] / mo["m00"]
+    hb = int(np.ceil(0.3 * Rh)) + 1
+    box = (slice(max(int(y0) - hb, 0), int(y0) + hb + 2), slice(max(int(x0) - hb, 0), int(x0) + hb + 2))
+    rb, ob, pb = r[box], opened[box], ph[box] > 0
+    core = rb < POWDER_CENTRE_HEAP_OVER_A
+    skirt = (rb >= POWDER_CENTRE_HEAP_OVER_A) & (rb < 2 * POWDER_CENTRE_HEAP_OVER_A) & pb
+    if core.any() and skirt.any() and pb[core].all():
+        c_lvl = float(ob[core].mean())
+        ring = (rb / 0.02).astype(np.int32)
+        sel = (ring >= 3) & (ring < 15) & pb
+        rs, vs = ring[sel], ob[sel]
+        b_lvl = min((float(np.percentile(vs[rs == k], 90)) for k in range(3, 15)
+                     if np.count_nonzero(rs == k) >= 20), default=np.inf)
+        if c_lvl >= POWDER_CENTRE_HEAP_RATIO * max(b_lvl, 0.01) and c_lvl >= float(ob[skirt].mean()) \
+                and c_lvl >= POWDER_CENTRE_HEAP_MIN_OF_THRESHOLD * t:
+            _, lab_c = cv2.connectedComponents(((ob > 0.5 * (c_lvl + b_lvl)) & (rb < 0.3)).astype(np.uint8))
+            ids = np.unique(lab_c[core & (lab_c > 0)])
+            mound[box] |= np.isin(lab_c, ids) & (lab_c > 0)
     if _rim_mound(details.get("rim_profile")):
         # The rim mound lies beyond the analysed disc: the outer nodal circle is midway to it.
         # It is as modulated as the mode (w ~ cos m theta at the rim: bare where a diameter meets
