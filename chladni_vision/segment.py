@@ -720,6 +720,10 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
     n_ref = ref_pix[0].size if sand_brighter else int(ref_pix.sum())
     rest = float(np.percentile(excess[ref_pix] / np.maximum(rel[ref_pix], 1e-9), 70)) \
         if n_ref > 50 else 0.0
+    # Nodal diameters all cross at the centre, specular streaks lie wherever the lights are: two
+    # or more bands through the centre are diameters, however smooth (a dense line of white
+    # sand is a flat white band, motion blur smears the grains of any line).
+    n_centre = sum(abs(b["offset_over_a"]) < CENTRE_BAND_OVER_A for b in bands)
     for b in bands:
         # Smooth: far less texture for its contrast than the sand has (or, when the sand shows
         # no texture to compare with, hardly any texture at all). A band through the centre is
@@ -729,7 +733,7 @@ def _find_streaks(g, plate, center, Rs, ref, sand_brighter, texture, *, max_band
         # smoothness alone when no sand texture exists to compare with (soft, defocused sand).
         through_centre = abs(b["offset_over_a"]) < CENTRE_BAND_OVER_A
         if through_centre:
-            b["smooth"] = bool(rest > 0.05 and b["ratio"] < 0.12 * rest)
+            b["smooth"] = bool(n_centre < 2 and rest > 0.05 and b["ratio"] < 0.12 * rest)
         else:
             b["smooth"] = bool(b["ratio"] < (0.4 * rest if rest > 0.05 else 0.02))
         b["reference_ratio"] = rest

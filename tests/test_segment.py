@@ -527,3 +527,45 @@ def test_centre_anisotropy_tells_a_diameter_from_a_heap():
     a_line = _polarity_features(line.astype(np.float32), plate, c, R)["centre_anisotropy"]
     a_heap = _polarity_features(heap.astype(np.float32), plate, c, R)["centre_anisotropy"]
     assert a_line > 0.4 and a_heap < 0.05
+
+
+def _dense_diameters_view(seed, motion_px):
+    """A free plate (2, 0): two thin (0.015 a) lines of white sand so dense that they are flat
+    white bands without grain texture, grainy clumps scattered over the plate, optionally
+    smeared by motion blur (dev easy0030)."""
+    import cv2
+
+    img, c, R, truth = sand_top_view("free-plate", 2, 0, 14.0, size=420, line_width_over_a=0.015,
+                                     n_grains=60000, stray=0.1, noise=2.0, seed=seed)
+    rng = np.random.default_rng(seed + 100)
+    img = img.astype(np.float32)
+    for _ in range(40):                  # clumps: heaps of grains, textured unlike the lines
+        rr, tt = np.sqrt(rng.uniform(0.04, 0.8)) * R, rng.uniform(0, 2 * np.pi)
+        xs = np.round(c[0] + rr * np.cos(tt) + rng.normal(0, 4, 80)).astype(int)
+        ys = np.round(c[1] + rr * np.sin(tt) + rng.normal(0, 4, 80)).astype(int)
+        img[ys, xs] = np.maximum(img[ys, xs], rng.uniform(150, 230, 80))
+    if motion_px:
+        k = np.zeros((motion_px, motion_px), np.float32)
+        k[motion_px // 2, :] = 1.0
+        rot = cv2.getRotationMatrix2D(((motion_px - 1) / 2, (motion_px - 1) / 2), 58.0, 1.0)
+        k = cv2.warpAffine(k, rot, (motion_px, motion_px))
+        img = cv2.filter2D(img, -1, k / k.sum())
+    return np.clip(img, 0, 255).astype(np.uint8), c, R, truth
+
+
+@pytest.mark.parametrize("motion_px", [0, 8])
+def test_smooth_dense_diameters_crossing_at_the_centre_are_not_streaks(motion_px):
+    # Each line alone is as smooth as a specular streak and passes through the centre; two such
+    # bands crossing there are nodal diameters, and both must stay in the mask.
+    img, c, R, truth = _dense_diameters_view(0, motion_px)
+    sm = segment(img, c, R)
+    assert sm and sm.particles == "nodes"
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    x, y = (xx - c[0]) / R, (yy - c[1]) / R
+    r = np.hypot(x, y)
+    for a in physics.diameter_angles_deg(2, 14.0):
+        t = np.deg2rad(a)
+        core = (np.abs(x * np.sin(t) - y * np.cos(t)) < 0.004) & (r > 0.15) & (r < 0.9)
+        assert sm.mask[core].mean() > 0.9, f"the diameter at {a:.0f} deg was lost"
+        assert np.median(sm.density[core]) > 0.5
+    assert not any(b["removed"] for b in sm.details.get("streaks", []))
