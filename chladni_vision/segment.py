@@ -801,6 +801,16 @@ def _destreak(g, plate, center, Rs, ref_h, sand_brighter, details, *, hp=None, e
         b.update(offset_over_a=float((2.0 * b["_r0"] + j - half) / Rs),
                  width_over_a=float((hi_ - lo_ + 1) / Rs), cover=cov, removed=bool(cov > 0.6))
         if b["removed"]:
+            # A reflection's profile across the band is a smooth bump (an extended, defocused
+            # light); dark sand running inside the band along it (a nodal diameter a few
+            # degrees off the streak) is a dip in it, which the running median along the band
+            # takes in, and subtracting it would erase the line. A grey closing across the
+            # band over its width fills such dips and leaves a bump as it is (it has no
+            # interior minimum). (Bright sand on a bright band is a peak on the bump, which no
+            # such filter tells from the bump's own top.)
+            if not sand_brighter and hi_ - lo_ >= 2:
+                from scipy import ndimage
+                st = dict(st, C=ndimage.grey_closing(st["C"], size=(hi_ - lo_ + 1, 1)))
             todo.append((b, st))
     found = [{kk: float(v) for kk, v in b.items() if not kk.startswith("_")} for b in bands]
     if found:

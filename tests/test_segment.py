@@ -569,3 +569,27 @@ def test_smooth_dense_diameters_crossing_at_the_centre_are_not_streaks(motion_px
         assert sm.mask[core].mean() > 0.9, f"the diameter at {a:.0f} deg was lost"
         assert np.median(sm.density[core]) > 0.5
     assert not any(b["removed"] for b in sm.details.get("streaks", []))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_dark_diameter_inside_a_removed_glare_band_survives(seed):
+    # Dark sand on a light plate, (2, 1) with diameters at 10 and 100 deg; a smooth bright glare
+    # band (0.025 a sigma) runs at 4 deg, 0.08 a off the centre, so the 10 deg diameter lies
+    # inside it over most of the plate (dev bolted0013). The band is removed as a streak; the
+    # sand line in it must not go with it.
+    img, c, R, _ = sand_top_view("clamped-membrane", 2, 1, -35.0, size=420, plate_level=150.0,
+                                 sand_level=40.0, n_grains=25000, seed=seed)
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    x, y = (xx - c[0]) / R, (yy - c[1]) / R
+    r = np.hypot(x, y)
+    tb = np.deg2rad(4.0)
+    s = -x * np.sin(tb) + y * np.cos(tb) - 0.08        # across the band (over a)
+    img = np.clip(img + 70.0 * np.exp(-0.5 * (s / 0.025) ** 2), 0, 255).astype(np.uint8)
+    sm = segment(img, c, R)
+    assert sm and not sm.details["sand_brighter"]
+    assert any(b["removed"] for b in sm.details.get("streaks", []))
+    t = np.deg2rad(10.0)
+    core = (np.abs(x * np.sin(t) - y * np.cos(t)) < 0.005) & (r > 0.15) & (r < 0.9) & (np.abs(s) < 0.03)
+    assert core.sum() > 100
+    assert sm.mask[core].mean() > 0.8
+    assert np.median(sm.density[core]) > 0.3
