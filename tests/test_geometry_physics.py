@@ -89,25 +89,24 @@ def test_lines_far_fainter_than_the_rings_are_no_nodal_diameters():
     import cv2
 
     img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=6)
-    for ang in (20.0, 110.0):
-        a = np.deg2rad(ang)
-        end = lambda f: (int(c[0] + f * R * np.cos(a)), int(c[1] + f * R * np.sin(a)))
-        ov = img.copy()
-        cv2.line(ov, end(-0.95), end(0.95), 75, 3)
-        img = np.maximum(img, ov)
+
+    def with_lines(img, level):
+        for ang in (20.0, 110.0):
+            a = np.deg2rad(ang)
+            end = lambda f: (int(c[0] + f * R * np.cos(a)), int(c[1] + f * R * np.sin(a)))
+            ov = img.copy()
+            cv2.line(ov, end(-0.95), end(0.95), level, 3)
+            img = np.maximum(img, ov)
+        return img
+
+    img = with_lines(img, 75)
     g = measure(segment(img, c, R), c, R)
     assert g.details["weak_diameters_m"] == 2 and g.details["diameters_over_circles"] < 0.3
     assert g.m == 0 and g.diameters == [] and g.phi_deg is None
     assert abs(g.m_scores[2] - g.m_scores[0]) < 1e-12 and g.m_scores[2] > 0.3
     assert np.max(np.abs(np.array(g.circle_radii_over_a) - truth["circles"])) < 0.005
     # as bright as the rings, the same lines are the pattern's diameters
-    img2, *_ = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=6)
-    for ang in (20.0, 110.0):
-        a = np.deg2rad(ang)
-        end = lambda f: (int(c[0] + f * R * np.cos(a)), int(c[1] + f * R * np.sin(a)))
-        ov = img2.copy()
-        cv2.line(ov, end(-0.95), end(0.95), 200, 3)
-        img2 = np.maximum(img2, ov)
+    img2 = with_lines(sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=6)[0], 200)
     g2 = measure(segment(img2, c, R), c, R)
     assert g2.m == 2 and "weak_diameters_m" not in g2.details
 
