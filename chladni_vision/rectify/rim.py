@@ -78,6 +78,12 @@ class RimFit:
 # ----------------------------------------------------------------- helpers on ellipses
 
 
+def _in_image(P, shape) -> np.ndarray:
+    """Whether each point (x, y) of P (..., 2) lies inside an image of this (h, w) shape."""
+    h, w = shape[:2]
+    return (P[..., 0] >= 0) & (P[..., 0] <= w - 1) & (P[..., 1] >= 0) & (P[..., 1] <= h - 1)
+
+
 def _ellipse_points(e, n: int):
     """n points on an ellipse, their outward unit normals and parameters t."""
     xc, yc, a, b, th = e
@@ -408,12 +414,11 @@ def _soft_fraction(small, e, sx, n=90, crisp_points=False):
     peak. Read on the reduced image ``small`` (INTER_AREA only, so no blur is added; ``sx``
     photo px per reduced px). A plate's or a clamp ring's edge: ~0; a shadow's penumbra all
     round: ~1; the outline of a plate and its offset shadow: the shadow's side."""
-    h, w = small.shape
     pts, nrm, _ = _ellipse_points(e, n)
     half = max(3.0, _SHARP_HALF_PX / sx)
     offs = np.arange(-2 * half, 2 * half + 0.25, 0.5)
     P = pts[:, None, :] + offs[None, :, None] * nrm[:, None, :]
-    vis = np.all((P[..., 0] >= 0) & (P[..., 0] <= w - 1) & (P[..., 1] >= 0) & (P[..., 1] <= h - 1), axis=1)
+    vis = np.all(_in_image(P, small.shape), axis=1)
     if vis.sum() < 10:
         return (0.0, pts[:0]) if crisp_points else 0.0
     prof = _sample(small, P[vis])
@@ -481,12 +486,11 @@ def _boundary(img, e, rng, n=180, rounds=3, reach=0.12, frac=0.35, rule="outer",
     photo px per px of ``img``).
     Returns (ellipse, inlier fraction of the visible angles, sustained contrast, tau).
     """
-    h, w = img.shape
     for _ in range(rounds):
         s, prof, L, pts = _radial_profiles(img, e, 1.0 - reach, n, 0.5, s_hi=1.0 + reach)
         c = np.array(e[:2])
         P_out = c + (1.0 + reach) * (pts - c)
-        vis = (P_out[:, 0] >= 0) & (P_out[:, 0] <= w - 1) & (P_out[:, 1] >= 0) & (P_out[:, 1] <= h - 1)
+        vis = _in_image(P_out, img.shape)
         if vis.sum() < 0.5 * n:
             return None
         ga = np.abs(np.gradient(prof, axis=1))
@@ -525,11 +529,10 @@ def _border_stats(img, e, n=180):
     size in) differs from just outside it (2-7 %) by more than tau (4 sigma of the outside's
     variation, >= 8 grey levels). A sand line returns to the plate's level on its inner side, a
     plate does not."""
-    h, w = img.shape
     s, prof, L, pts = _radial_profiles(img, e, 0.85, n, 0.5, s_hi=1.08)
     c = np.array(e[:2])
     P_out = c + 1.07 * (pts - c)
-    vis = (P_out[:, 0] >= 0) & (P_out[:, 0] <= w - 1) & (P_out[:, 1] >= 0) & (P_out[:, 1] <= h - 1)
+    vis = _in_image(P_out, img.shape)
     if vis.sum() < 0.3 * n:
         return None
     # Windows in units of e's size along each line (>= 2 px from the edge for small ellipses).
@@ -719,7 +722,6 @@ def _inside_hard_shadow(img, small, e, sx, borders):
     crescent against it."""
     n = 180
     pts, nrm, _ = _ellipse_points(e, n)
-    h, w = img.shape
     tol = max(1.5, 0.01 * e[3])
     for b in sorted(borders, key=lambda b: -b[0][2] * b[0][3]):
         if (b[0][3] >= e[3] or _same(b[0], e) or _concentric_with(b[0], e) or b[1] <= e_fit_of(borders, e)
@@ -732,7 +734,7 @@ def _inside_hard_shadow(img, small, e, sx, borders):
         far = max(3.0, 0.04 * e[3])
         q_in = pts[cres] - 0.5 * d[cres, None] * nrm[cres]
         q_out = pts[cres] + far * nrm[cres]
-        okv = ((q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1))
+        okv = _in_image(q_out, img.shape)
         if okv.sum() < 10:
             continue
         q_plate = pts[cres] - (d[cres, None] + max(3.0, 0.03 * e[3])) * nrm[cres]   # just inside b
@@ -785,11 +787,10 @@ def _crescent_plate(img, e, fit_e, n=180):
     shift >= 2 px): an object beside the plate, a sheet's edge or a clamp ring's band (a scaled,
     concentric copy) do not. The one on most lines wins if it explains more of them than e's own
     border fit ``fit_e`` by _MIN_CRESCENT_GAIN and its crescent is darker than the table."""
-    h, w = img.shape
     s, prof, L, pts = _radial_profiles(img, e, 0.8, n, 0.5, s_hi=1.03)
     c = np.array(e[:2])
     P_out = c + 1.03 * (pts - c)
-    vis = (P_out[:, 0] >= 0) & (P_out[:, 0] <= w - 1) & (P_out[:, 1] >= 0) & (P_out[:, 1] <= h - 1)
+    vis = _in_image(P_out, img.shape)
     if vis.sum() < 0.6 * n:
         return None
     ga = np.abs(np.gradient(prof, axis=1))
@@ -858,7 +859,6 @@ _MIN_SHADOW_DARK = 0.6
 def _crescent_is_shadow(img, P, v, n=180) -> float:
     """Fraction of the crescent between plate P and its shadow (P moved by v[:2], scaled by
     v[2]; where wider than 3 px) that is darker than the table just beyond the shadow."""
-    h, w = img.shape
     pts, nrm, _ = _ellipse_points(P, n)
     S = (P[0] + v[0], P[1] + v[1], P[2] * v[2], P[3] * v[2], P[4])
     d = ellipse_distance(S, pts)              # < 0: P's point lies inside the shadow's outline
@@ -868,7 +868,7 @@ def _crescent_is_shadow(img, P, v, n=180) -> float:
     far = max(3.0, 0.04 * P[3])
     q_in = pts[cres] - 0.5 * d[cres, None] * nrm[cres]
     q_out = pts[cres] - (d[cres, None] - far) * nrm[cres]
-    ok = (q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1)
+    ok = _in_image(q_out, img.shape)
     if ok.sum() < 10:
         return 0.0
     table, crescent = _sample(img, q_out[ok]), _sample(img, q_in[ok])
@@ -890,10 +890,9 @@ def _crescent_roughness(g, P, v, sx, n=1440) -> float:
     if cres.sum() < 40:
         return float("inf")
     far = max(3.0 * sx, 0.04 * Pf[3])
-    h, w = g.shape
     q_in = pts[cres] - 0.5 * d[cres, None] * nrm[cres]
     q_out = pts[cres] - (d[cres, None] - far) * nrm[cres]
-    ok = (q_out[:, 0] >= 0) & (q_out[:, 0] <= w - 1) & (q_out[:, 1] >= 0) & (q_out[:, 1] <= h - 1)
+    ok = _in_image(q_out, g.shape)
     if ok.sum() < 40:
         return float("inf")
 
