@@ -50,6 +50,15 @@ import _common as C  # noqa: E402
 SYNTH = C.REPO / "synthetic"
 FREE_EDGE = ("free-plate", "centre-held-plate")
 
+ISSUE4_GROUPS = ("bench_easy", "bench_hard", "bench_rim", "bench_bolted", "bench_superpos")
+
+
+def _redraw(seed0: int, count: int = 40, superpos_count: int = 16) -> list:
+    """The issue-4 groups drawn with seeds seed0, seed0 + 1, ... (count photos each)."""
+    return [(name, {"seed": seed0 + i, "count": superpos_count if name == "bench_superpos" else count})
+            for i, name in enumerate(ISSUE4_GROUPS)]
+
+
 # name -> [(recipe, overrides)]; overrides: count, image_size, limit, repeat.
 SUITES = {
     "quick": [("bench_grid", {}), ("bench_easy", {}), ("bench_hard", {}), ("bench_rim", {}),
@@ -60,23 +69,15 @@ SUITES = {
              ("bench_bolted", {"count": 80, "image_size": [4000, 3000]}),
              ("bench_superpos", {"count": 48, "image_size": [4000, 3000]})],
     # The quick suite's groups drawn again with other seeds: tune on quick, confirm here.
-    "heldout": [("bench_easy", {"seed": 962, "count": 40}), ("bench_hard", {"seed": 963, "count": 40}),
-                ("bench_rim", {"seed": 964, "count": 40}), ("bench_bolted", {"seed": 965, "count": 40}),
-                ("bench_superpos", {"seed": 966, "count": 16})],
+    "heldout": _redraw(962),
     # Drawn once more with seeds nobody has looked at: for a final confirmation only, never tuning.
-    "fresh": [("bench_easy", {"seed": 972, "count": 40}), ("bench_hard", {"seed": 973, "count": 40}),
-              ("bench_rim", {"seed": 974, "count": 40}), ("bench_bolted", {"seed": 975, "count": 40}),
-              ("bench_superpos", {"seed": 976, "count": 16})],
+    "fresh": _redraw(972),
     # Fresh was looked at in the fourth round (its misses read by category): fresh2 is the new
     # unseen set, for the final confirmation only.
-    "fresh2": [("bench_easy", {"seed": 992, "count": 40}), ("bench_hard", {"seed": 993, "count": 40}),
-               ("bench_rim", {"seed": 994, "count": 40}), ("bench_bolted", {"seed": 995, "count": 40}),
-               ("bench_superpos", {"seed": 996, "count": 16})],
+    "fresh2": _redraw(992),
     # A larger development set (seeds 982-986, 60 per group): tune here on many photos at once,
     # so a rule must help a group, not one photo; confirm on heldout and fresh.
-    "dev": [("bench_easy", {"seed": 982, "count": 60}), ("bench_hard", {"seed": 983, "count": 60}),
-            ("bench_rim", {"seed": 984, "count": 60}), ("bench_bolted", {"seed": 985, "count": 60}),
-            ("bench_superpos", {"seed": 986, "count": 24})],
+    "dev": _redraw(982, count=60, superpos_count=24),
     "tiny": [(r, {"limit": 1, "image_size": [640, 480]}) for r in
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
