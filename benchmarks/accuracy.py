@@ -78,6 +78,10 @@ SUITES = {
     # A larger development set (seeds 982-986, 60 per group): tune here on many photos at once,
     # so a rule must help a group, not one photo; confirm on heldout and fresh.
     "dev": _redraw(982, count=60, superpos_count=24),
+    # Session five: a second development set (seeds 1012-1016) so a rule is tuned on 500+ photos,
+    # and fresh3 (seeds 1002-1006), unseen, for the final check after fresh2 was used to choose.
+    "dev2": _redraw(1012, count=60, superpos_count=24),
+    "fresh3": _redraw(1002),
     "tiny": [(r, {"limit": 1, "image_size": [640, 480]}) for r in
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
@@ -853,6 +857,10 @@ def main(argv=None) -> int:
                       help="the same groups with seeds never tuned on (~180 photos): a final check")
     size.add_argument("--fresh2", dest="suite", action="store_const", const="fresh2",
                       help="seeds 992-996 (~180 photos), unseen: the final check since fresh was read")
+    size.add_argument("--dev2", dest="suite", action="store_const", const="dev2",
+                      help="a second development set, seeds 1012-1016")
+    size.add_argument("--fresh3", dest="suite", action="store_const", const="fresh3",
+                      help="unseen set for the final check (seeds 1002-1006): never tune on it")
     size.add_argument("--dev", dest="suite", action="store_const", const="dev",
                       help="a larger development set (~260 photos, seeds 982-986): tune here")
     size.add_argument("--tiny", dest="suite", action="store_const", const="tiny",
