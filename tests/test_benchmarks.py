@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -262,3 +263,68 @@ def test_visibility_discounts_large_scale_light_and_flat_plates(tmp_path):
     # A noiseless plate: the 8-bit quantisation (1 / sqrt(12) of a level) is the noise floor.
     flat = acc.visibility(_photo(tmp_path, (130, 130, 130), noise=0.0, seed=5), _truth())
     assert flat.d_prime_grey == pytest.approx(30 * math.sqrt(12), rel=0.1)
+
+
+# ------------------------------------------------------------------------------ the second renderer
+
+def _membrane_radii(model, m, k):
+    from scipy import special
+    if model == "clamped-membrane":
+        z = special.jn_zeros(m, k + 1)
+        return z[:-1] / z[-1]
+    n = k if m == 0 else k + 1
+    top = special.jnp_zeros(m, n)[-1]
+    z = special.jn_zeros(m, k + 1)
+    return z[z < top][:k] / top
+
+
+def test_alt_render_shapes_have_the_reference_nodal_circles(reference_dir):
+    """benchmarks/alt_render.py builds its shapes from the reference tables' lambda and C: their
+    sign changes must fall on the tables' nodal radii (membranes: on alpha_mp / alpha_mn)."""
+    alt = _load("alt_render")
+    files = {"clamped-plate": "plate_clamped.csv", "simply-supported-plate": "plate_simply_supported_nu0.3.csv",
+             "free-plate": "plate_free_nu0.3.csv",
+             "centre-held-plate": "plate_centre_point_supported_free_edge_nu0.3.csv"}
+    table = {}
+    for model, name in files.items():
+        for r in alt._plate_rows(name, reference_dir):
+            table[model, int(r["m_nodal_diameters"]), int(r["n_nodal_circles"])] = [
+                float(r[f"r{i}_over_a"]) for i in range(1, 5) if r[f"r{i}_over_a"]]
+    modes = alt.mode_table(reference_dir)
+    assert {mod for mod, *_ in modes} == set(alt.MODELS)
+    for model, m, k, kind, params in modes:
+        want = table[model, m, k] if model in files else _membrane_radii(model, m, k)
+        got = alt.interior_zeros(kind, params, m)
+        assert len(got) == k, (model, m, k)
+        np.testing.assert_allclose(got, want, atol=2e-4, err_msg=f"{model} ({m}, {k})")
+
+
+@pytest.mark.parametrize("powder", [False, True])
+def test_alt_render_grains_go_to_nodes_or_antinodes(powder):
+    """Heavy grains hop in proportion to |w| and come to rest on the nodal lines; powder climbs
+    to the antinodes. Shape: J_2(alpha_22 r) cos 2 theta (two diameters, one circle at 0.61 a)."""
+    from scipy import special
+    alt = _load("alt_render")
+    g = 401
+    ax = np.linspace(-1, 1, g)
+    x, y = np.meshgrid(ax, ax)
+    r, th = np.hypot(x, y), np.arctan2(y, x)
+    alpha = special.jn_zeros(2, 2)
+    w = special.jv(2, alpha[1] * np.minimum(r, 1)) * np.cos(2 * th)
+    w_max = np.abs(w[r <= 1]).max()
+    w /= w_max
+    rng = np.random.default_rng(3)
+    steps, hop = (60, 0.004) if powder else (150, 0.05)
+    p = alt.settle_grains(w, 4000, steps, hop, 0.002, powder, free_edge=False, rng=rng)
+    pr, pt = np.hypot(p[:, 0], p[:, 1]), np.arctan2(p[:, 1], p[:, 0])
+    amp = np.abs(special.jv(2, alpha[1] * np.minimum(pr, 1)) * np.cos(2 * pt)) / w_max
+    if powder:
+        # Grains spread evenly would have a median |w| of 0.27; the antinodes are at 1.
+        assert np.median(amp) > 0.45
+    else:
+        # Distance to the nearest nodal line (the circle at alpha_21/alpha_22, the two diameters, the rim).
+        d_circle = np.abs(pr - alpha[0] / alpha[1])
+        d_diam = pr * np.minimum(np.abs(np.sin(pt - np.pi / 4)), np.abs(np.sin(pt - 3 * np.pi / 4)))
+        d_rim = 1 - pr
+        near = np.minimum(np.minimum(d_circle, d_diam), d_rim) < 0.05
+        assert near.mean() > 0.7  # grains spread evenly: 0.45
