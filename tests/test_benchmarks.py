@@ -327,4 +327,4 @@ def test_alt_render_grains_go_to_nodes_or_antinodes(powder):
         d_diam = pr * np.minimum(np.abs(np.sin(pt - np.pi / 4)), np.abs(np.sin(pt - 3 * np.pi / 4)))
         d_rim = 1 - pr
         near = np.minimum(np.minimum(d_circle, d_diam), d_rim) < 0.05
-        assert near.mean() > 0.7  # grains spread evenly: 0.45
+        assert near.mean() > 0.7  # grains spread evenly: 0.32
