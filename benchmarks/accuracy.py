@@ -200,6 +200,7 @@ def analyse_case(case: dict) -> dict:
                                      "circle_radii_over_a", "diameter_angles_deg", "plate", "rectification",
                                      "particles", "error")}
     keep["timings_ms"] = (res.get("details") or {}).get("timings_ms")
+    keep["confidence_evidence"] = ((res.get("details") or {}).get("confidence") or {}).get("evidence")
     keep["seconds"] = time.perf_counter() - t0
     # Legibility of the photo, from the photo and its truth only (never the analysis's output).
     t1 = time.perf_counter()
@@ -447,7 +448,9 @@ def score_case(c: dict) -> dict:
                 "got_n": r.get("n"), "got_model": r.get("model"), "confidence": float(r.get("confidence") or 0.0),
                 "got_diameters": r.get("nodal_diameters"), "got_circles": r.get("nodal_circles"),
                 "got_particles": r.get("particles"), "true_circles": t["nodal_circles"], "seconds": round(r["seconds"], 3),
-                "rect_method": (r.get("rectification") or {}).get("method"), "error": r.get("error")})
+                "rect_method": (r.get("rectification") or {}).get("method"), "error": r.get("error"),
+                # what the confidence was made of (inference only: benchmarks/fit_confidence.py)
+                "confidence_evidence": r.get("confidence_evidence")})
     # The answer's (m, n) in the truth model's convention: its m, and the interior circles its
     # own model's (m, n) implies (a clamped membrane's (2,3) is a plate's (2,2): same pattern).
     vis = c.get("visibility")

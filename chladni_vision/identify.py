@@ -390,6 +390,7 @@ class Identification:
     pattern_phi_deg: float | None = None
     two_mode: dict | None = None
     order_lead: float | None = None
+    evidence: dict = field(default_factory=dict)
 
     def __bool__(self) -> bool:
         return self.status == STATUS_OK
@@ -403,7 +404,8 @@ class Identification:
                 "extra": list(self.extra), "max_z": self.max_z, "fit_factor": self.fit_factor,
                 "label_posterior": self.label_posterior, "best_guess": self.best_guess,
                 "pattern_score": self.pattern_score, "pattern_phi_deg": self.pattern_phi_deg,
-                "two_mode": self.two_mode, "order_lead": self.order_lead, "reason": self.reason}
+                "two_mode": self.two_mode, "order_lead": self.order_lead, "reason": self.reason,
+                "evidence": {k: _json_scalar(v) for k, v in self.evidence.items()}}
 
 
 # ------------------------------------------------------------------------------ hypotheses
@@ -656,6 +658,11 @@ def _log_prior(tab: _Table, prior: dict, models):
         total = sum(max(prior.get(mo, 1.0), 1e-12) for mo in shared)
         split = np.where(np.isin(np.array(tab.model), shared) & (tab.m >= 1), -math.log(total), 0.0)
     return np.log(w) + split, split
+
+
+def _json_scalar(v):
+    """numpy scalars as Python ones (details go to JSON)."""
+    return v.item() if isinstance(v, np.generic) else v
 
 
 def _lone_doubt(details):
@@ -925,23 +932,28 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     strong = (meas.coverage >= 0.5) & (meas.strength > 0) \
         & (_relative_strength(meas.strength) >= STRONG_REL)
     n_missed_inner = sum(1 for k in missed if MISSED_RANGE_OVER_A[0] <= pr[k] <= MISSED_RANGE_OVER_A[1])
-    fit = (MISSED_FACTOR ** n_missed_inner) * (EXTRA_FACTOR ** sum(1 for j in extra_idx if strong[j]))
+    n_strong_extra = sum(1 for j in extra_idx if strong[j])
+    fit = (MISSED_FACTOR ** n_missed_inner) * (EXTRA_FACTOR ** n_strong_extra)
+    cov = excess = None
     if zs:
         fit *= math.exp(-0.5 * max(0.0, max(zs) - 3.0) ** 2)
         # Circles seen over a small part of their circumference are weaker evidence of the mode.
         cov = float(np.mean([meas.coverage[j] for j, _ in matched]))
         fit *= 0.6 + 0.4 * min(1.0, max(0.0, (cov - 0.3) / 0.5))
+        # the misfit beyond the circles' own reported scatter (rim-band ridges: 0.01 a)
+        std = np.array([meas.radii_std_over_a[j] for j, _ in matched])
+        excess = math.sqrt(max(0.0, float(np.mean(np.square(res)) - np.mean(np.square(std)))))
         if meas.particles in (None, "nodes"):
-            # the misfit beyond the circles' own reported scatter (rim-band ridges: 0.01 a)
-            std = np.array([meas.radii_std_over_a[j] for j, _ in matched])
-            excess = math.sqrt(max(0.0, float(np.mean(np.square(res)) - np.mean(np.square(std)))))
             fit *= residual_factor(excess)
     # Cues that disagree: the image does not look like the mode (pattern check), or the
     # diameters said another m and the radii overrode them.
     if pattern_score is not None:
         fit *= min(1.0, max(PATTERN_FLOOR, (pattern_score - PATTERN_LO) / (PATTERN_HI - PATTERN_LO)))
+    m_margin = None
     if meas.m_scores:
         others = [v for k, v in meas.m_scores.items() if k != best_m]
+        if others:
+            m_margin = meas.m_scores.get(best_m, 0.0) - max(others)
         if others and meas.m_scores.get(best_m, 0.0) < max(others) - M_OVERRULED_MARGIN:
             fit *= M_OVERRULED_FACTOR
     if best_m >= 1 and counted_m is not None and counted_m >= 1 and counted_m != best_m:
@@ -973,8 +985,21 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         # A second mode that explains part of the sand: the closer to the threshold, the less
         # the single label is worth (x0.5 at the threshold, then not_a_single_mode below).
         fit *= 1.0 - 0.5 * min(1.0, max(0.0, float(two.gain)) / two_mode_gain)
+    # The raw evidence behind the confidence (confidence.py turns it into a probability).
+    second = float(np.sort(p_labels)[-2]) if len(p_labels) >= 2 else 0.0
+    evidence = {
+        "label_posterior": p_label, "second_label_posterior": second, "model_posterior": p_model,
+        "counts_posterior": p_counts, "edge_posterior": p_edge, "fit_factor": fit, "m": best_m,
+        "n_predicted": k_real, "n_measured": J, "n_matched": len(matched),
+        "n_missed_inner": n_missed_inner, "n_strong_extra": n_strong_extra,
+        "max_z": float(max(zs)) if zs else None, "mean_coverage": cov, "residual_excess_over_a": excess,
+        "pattern_score": pattern_score, "m_score_margin": m_margin, "counted_m": counted_m,
+        "lone_doubt": meas.lone_doubt if best_m == 1 else None, "point_symmetry": meas.point_symmetry,
+        "order_lead": order_lead, "angular_purity": meas.angular_purity,
+        "ellipticity_max": float(ell_strong.max()) if ell_strong.size else None,
+        "two_mode_gain": None if two is None else float(two.gain), "particles": meas.particles}
     out = Identification(
-        status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
+        evidence=evidence, status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
         nodal_circles=raw_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,
         counts_confidence=p_counts, edge_confidence=p_edge,
         residual_over_a=float(np.sqrt(np.mean(np.square(res)))) if res else None,

@@ -381,10 +381,15 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     res.m, res.n, res.model = ident.m, ident.n, ident.model
     # A mode read after overruling segmentation's polarity is only as sure as that polarity, and
     # one read from sand barely denser than the bare plate only as sure as that sand.
+    from . import confidence as C
     from .identify import contrast_factor
 
-    res.confidence = round(float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0)
-                           * contrast_factor(st.sand.details.get("contrast")), 4)
+    legacy = float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0) \
+        * contrast_factor(st.sand.details.get("contrast"))
+    ev = C.evidence(ident, contrast=st.sand.details.get("contrast"), switched=switched, polarity=pol,
+                    colour=bool(tm.get("colour")), rect_method=st.rect.method, legacy=legacy)
+    res.confidence = round(legacy, 4)
+    res.details["confidence"] = {"evidence": ev}
     res.alternatives = ident.alternatives
     if ident.nodal_diameters is not None:
         res.nodal_diameters = ident.nodal_diameters
