@@ -388,8 +388,12 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         * contrast_factor(st.sand.details.get("contrast"))
     ev = C.evidence(ident, contrast=st.sand.details.get("contrast"), switched=switched, polarity=pol,
                     colour=bool(tm.get("colour")), rect_method=st.rect.method, legacy=legacy)
-    res.confidence = round(legacy, 4)
-    res.details["confidence"] = {"evidence": ev}
+    # The reported confidence is the fitted model's P(right | evidence) (confidence.py); a
+    # reading that is no clean mode keeps identify's "don't trust" guess confidence (<= 0.1).
+    p_right = C.predict(ev)
+    res.confidence = round(p_right if ident else min(float(ident.confidence), p_right), 4)
+    res.details["confidence"] = {"p_right": round(p_right, 4), "features": C.features(ev, C.load_model()["features"]),
+                                 "evidence": ev}
     res.alternatives = ident.alternatives
     if ident.nodal_diameters is not None:
         res.nodal_diameters = ident.nodal_diameters
