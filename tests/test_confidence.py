@@ -105,15 +105,26 @@ def test_the_pipeline_records_every_input_of_the_model():
 
 
 @pytest.mark.slow
-def test_faint_sand_gets_a_low_confidence():
-    res = _render_result(model="clamped-membrane", m=2, n=3, grains=1500, noise=6.0)
-    assert res.status != "ok" or (res.m, res.n) == (2, 3) or res.confidence <= 0.3
+def test_a_clear_misreading_gets_a_low_confidence(monkeypatch):
+    """Heavy sand forced to be read as powder, with no polarity check: the mode found between
+    the lines is wrong, and the confidence says so."""
+    import chladni_vision.segment as seg
+    from chladni_vision.pipeline import run_stages
+    from test_pipeline import _decode, _render
+
+    real = seg.segment
+    monkeypatch.setattr(seg, "segment", lambda *a, particles=None, **kw:
+                        real(*a, particles=particles or "antinodes", **kw))
+    rend = _render("free-membrane", 1, 2)
+    res = run_stages(_decode(rend), rig=rend.rig, camera=rend.camera, polarity_check="never").result
+    assert res.particles == "antinodes" and (res.m, res.n) != (1, 2)
+    assert res.confidence <= 0.2
 
 
 @pytest.mark.slow
 def test_a_superposition_gets_a_low_confidence():
     res = _render_result(model="clamped-plate", m=2, n=2, superposition=(3, 1, 0.8, 40.0, 0.0))
-    assert res.status != "ok" or res.confidence <= 0.3
+    assert res.confidence <= (0.3 if res.status == "ok" else 0.1)
 
 
 @pytest.mark.slow

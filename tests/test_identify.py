@@ -632,9 +632,11 @@ def test_contrast_factor_follows_how_clearly_the_sand_stands_off_the_plate(contr
     assert contrast_factor(contrast) == pytest.approx(factor, abs=1e-9)
 
 
-def test_pipeline_confidence_carries_the_segmentation_contrast(monkeypatch):
-    """A mode read from sand barely told from the plate is only as sure as that sand: the
-    reported confidence is the identification's times contrast_factor of the kept reading."""
+def test_pipeline_confidence_records_the_segmentation_contrast(monkeypatch):
+    """The kept reading's segmentation contrast is part of the confidence's evidence (with the
+    old contrast factor kept in legacy_confidence for comparison); the reported confidence is
+    the confidence model's output on that evidence."""
+    from chladni_vision import confidence as C
     from chladni_vision import identify as idmod
     from chladni_vision.pipeline import run_stages
     from chladni_vision.synthetic import Degradations, Pose, Sand, Scene, default_camera, default_rig, render
@@ -647,15 +649,19 @@ def test_pipeline_confidence_carries_the_segmentation_contrast(monkeypatch):
     photo = cv2.imdecode(np.frombuffer(render(sc, seed=0).jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
     st = run_stages(photo, sc.rig)
     c = float(st.sand.details["contrast"])
+    ev = st.result.details["confidence"]["evidence"]
     assert st.result.status == "ok" and c > idmod.CONTRAST_CLEAR
-    assert st.result.confidence == pytest.approx(st.identification.confidence, abs=1e-4)
-    # the same photo, judged as if its sand stood only just off the plate: the floor's share of
-    # the confidence, the same answer
+    assert ev["contrast"] == pytest.approx(c, abs=1e-9)
+    assert ev["legacy_confidence"] == pytest.approx(st.identification.confidence, abs=1e-9)
+    assert st.result.confidence == pytest.approx(C.predict(ev), abs=1e-4)
+    # the same photo, judged as if its sand stood only just off the plate: the old factor's
+    # floor shows in legacy_confidence, the same answer
     monkeypatch.setattr(idmod, "CONTRAST_NO_SAND", c - 0.01)
     monkeypatch.setattr(idmod, "CONTRAST_CLEAR", c + 10.0)
     weak = run_stages(photo, sc.rig).result
     assert (weak.status, weak.m, weak.n) == ("ok", st.result.m, st.result.n)
-    assert weak.confidence == pytest.approx(idmod.CONTRAST_FLOOR * st.identification.confidence, abs=1e-4)
+    assert weak.details["confidence"]["evidence"]["legacy_confidence"] == pytest.approx(
+        idmod.CONTRAST_FLOOR * st.identification.confidence, abs=1e-9)
 
 
 @pytest.mark.parametrize("rms,factor", [(0.0, 1.0), (0.004, 1.0), (0.008, 0.65), (0.012, 0.3), (0.05, 0.3)])
