@@ -1,7 +1,11 @@
 """Fit the confidence model (chladni_vision/confidence.py) to benchmark results.
 
     python benchmarks/fit_confidence.py dev=/tmp/dev/cases.jsonl dev2=... quick=... heldout=... \\
-        [--features a,b,c | --select] [--out chladni_vision/data/confidence_model.json]
+        [--features a,b,c] [--out chladni_vision/data/confidence_model.json]
+
+Without --features the features are selected (below). The stored model was made with
+--features log_fit,logit_counts,few_diameters,max_z_over3,rim_only_pattern --l2 3 on dev,
+dev2, quick, heldout and fresh.
 
 P(exact (m, n) right | features) by L2-regularised logistic regression (scipy.optimize), on
 every answered photo (status ok; superpositions answered ok count as wrong). Features are chosen
@@ -188,7 +192,7 @@ def report(title, sets, preds) -> list[str]:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sets", nargs="+", help="NAME=cases.jsonl (or its folder)")
-    ap.add_argument("--features", help="comma-separated feature list (default: --select)")
+    ap.add_argument("--features", help="comma-separated feature list (default: greedy selection)")
     ap.add_argument("--max-features", type=int, default=8)
     ap.add_argument("--exclude", default="logit_legacy",
                     help="candidate features left out of the selection (default: the old confidence, "

@@ -20,7 +20,10 @@ with a missed circle still gets its right label (with a lower confidence).
 
 ``confidence`` is the posterior probability of the reported (m, n) label (summed over the
 models that give that label) times a fit factor <= 1 (a missed interior circle, an unexplained
-strong circle or a radius > 3 sigma off lowers it: the pattern may be none of the known modes);
+strong circle or a radius > 3 sigma off lowers it: the pattern may be none of the known modes).
+It is identify's own score (the pipeline's colour retry compares it); the confidence a Result
+reports is confidence.py's fitted P(right | evidence), of which ``evidence`` (the posteriors,
+the fit factor and its inputs) is the identify part;
 ``model_confidence`` is the posterior probability of the reported
 model; both are in ``details``-style fields of :class:`Identification`. The simply supported
 plate and the clamped membrane have nodal radii within 0.001-0.006 a of each other and label
@@ -362,7 +365,8 @@ class Identification:
     counts_confidence = P(m and the number of interior circles); residual_over_a = RMS of the
     matched radii minus the model's radii; alternatives = [{"model", "m", "n", "score"}] the
     next hypotheses by posterior; matched = [(measured index, predicted index)] for the best;
-    order_lead = :func:`other_order_lead` of the reported m (None when not measured).
+    order_lead = :func:`other_order_lead` of the reported m (None when not measured);
+    evidence = the raw numbers behind the confidence (confidence.evidence adds the pipeline's).
     """
 
     status: str
