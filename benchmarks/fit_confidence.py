@@ -216,7 +216,8 @@ def main(argv=None):
               for s, rows in sets.items()}
     lines = [f"Features: {', '.join(names)} (L2 {args.l2})", ""]
     lines += report("Old confidence (product of hand-set factors)", sets, legacy)
-    lines += report("Model, each set left out of its own fit (leave-one-set-out)", sets, loso(sets, names, args.l2))
+    held_out = loso(sets, names, args.l2)
+    lines += report("Model, each set left out of its own fit (leave-one-set-out)", sets, held_out)
     X, y = design([r for rows in sets.values() for r in rows], names)
     model = fit(X, y, args.l2, names)
     lines += report("Model fitted on all sets (in-sample)", sets,
@@ -234,6 +235,9 @@ def main(argv=None):
              "mean": [round(float(v), 6) for v in mu], "scale": [round(float(v), 6) for v in sd],
              "l2": args.l2, "training_sets": {name: {"answered": len(rows), "photos": total}
                                                for name, rows, total in loaded},
+             "leave_one_set_out": {k: {"auc": round(v["auc"], 4), "confident_wrong": v["cw"], "wrong": v["wrong"],
+                                       "log_loss": round(v["log_loss"], 4)}
+                                   for k, v in score(sets, held_out).items()},
              "date": _dt.date.today().isoformat(), "script": "benchmarks/fit_confidence.py"}
         Path(args.out).write_text(json.dumps(d, indent=1) + "\n")
         print(f"wrote {args.out}", file=sys.stderr)
