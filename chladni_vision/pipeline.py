@@ -379,8 +379,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     ident = st.identification
     res.details["identify"] = ident.details()
     res.m, res.n, res.model = ident.m, ident.n, ident.model
-    # A mode read after overruling segmentation's polarity is only as sure as that polarity, and
-    # one read from sand barely denser than the bare plate only as sure as that sand.
+    # The former product of hand-set factors (x0.5 after a polarity switch, the contrast factor)
+    # is kept as evidence only, for comparison: the fitted model found no gain in either.
     from . import confidence as C
     from .identify import contrast_factor
 
