@@ -379,12 +379,21 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     ident = st.identification
     res.details["identify"] = ident.details()
     res.m, res.n, res.model = ident.m, ident.n, ident.model
-    # A mode read after overruling segmentation's polarity is only as sure as that polarity, and
-    # one read from sand barely denser than the bare plate only as sure as that sand.
+    # The former product of hand-set factors (x0.5 after a polarity switch, the contrast factor)
+    # is kept as evidence only, for comparison: the fitted model found no gain in either.
+    from . import confidence as C
     from .identify import contrast_factor
 
-    res.confidence = round(float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0)
-                           * contrast_factor(st.sand.details.get("contrast")), 4)
+    legacy = float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0) \
+        * contrast_factor(st.sand.details.get("contrast"))
+    ev = C.evidence(ident, contrast=st.sand.details.get("contrast"), switched=switched, polarity=pol,
+                    colour=bool(tm.get("colour")), rect_method=st.rect.method, legacy=legacy)
+    # The reported confidence is the fitted model's P(right | evidence) (confidence.py); a
+    # reading that is no clean mode keeps identify's "don't trust" guess confidence (<= 0.1).
+    p_right = C.predict(ev)
+    res.confidence = round(p_right if ident else min(float(ident.confidence), p_right), 4)
+    res.details["confidence"] = {"p_right": round(p_right, 4), "features": C.features(ev, C.load_model()["features"]),
+                                 "evidence": ev}
     res.alternatives = ident.alternatives
     if ident.nodal_diameters is not None:
         res.nodal_diameters = ident.nodal_diameters
