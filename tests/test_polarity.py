@@ -108,7 +108,7 @@ def test_polarity_check_is_validated():
 
 
 @pytest.mark.slow
-def test_run_stages_overrules_a_wrong_polarity_and_halves_the_confidence(monkeypatch):
+def test_run_stages_overrules_a_wrong_polarity_and_records_the_switch(monkeypatch):
     """Segmentation (made to) read heavy sand as powder: run_stages tries the other reading,
     keeps it (the true mode), reports both and carries the doubt into the confidence."""
     import chladni_vision.segment as seg
@@ -129,6 +129,13 @@ def test_run_stages_overrules_a_wrong_polarity_and_halves_the_confidence(monkeyp
     assert (pol["segment"], pol["kept"]) == ("antinodes", "nodes")
     first = pol["readings"][0]
     assert first["particles"] == "antinodes" and (first["m"], first["n"]) != (2, 3)
-    assert POLARITY_SWITCH_CONFIDENCE < 1.0
-    assert res.confidence == pytest.approx(st.identification.confidence * POLARITY_SWITCH_CONFIDENCE, abs=1e-4)
+    # the switch is recorded in the confidence's evidence (the old x0.5 in legacy_confidence);
+    # the reported confidence is the confidence model's on that evidence
+    from chladni_vision.confidence import predict
+
+    ev = res.details["confidence"]["evidence"]
+    assert ev["polarity_switched"] is True and ev["polarity_checked"] is True
+    assert ev["legacy_confidence"] == pytest.approx(st.identification.confidence * POLARITY_SWITCH_CONFIDENCE,
+                                                    abs=1e-9)
+    assert res.confidence == pytest.approx(predict(ev), abs=1e-4)
     assert res.confidence > 0.2
