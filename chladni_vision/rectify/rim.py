@@ -352,6 +352,9 @@ def _row_medians(prof, mask):
 #: A clamp ring's inner edge is a clean circle: its band ends on it at most angles (sand or wear
 #: on a plate ends a "band" raggedly, on half of them).
 _MIN_RING_INLIERS = 0.55
+#: ... or, from this fraction up, when the edge read again as a region border (its own gradient
+#: peak) fits >= _MIN_RING_INLIERS.
+_MIN_RING_RETRY = 0.35
 
 
 def _ring_inner(img, outer, n=180, centre_frac=0.03):
@@ -381,8 +384,21 @@ def _ring_inner(img, outer, n=180, centre_frac=0.03):
     if fit is None:
         return None
     e, inl = fit
-    if (inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer, centre_frac=centre_frac)
-            or not 0.6 <= e[2] / outer[2] <= 0.985):
+    if not (_concentric_with(e, outer, centre_frac=centre_frac) and 0.6 <= e[2] / outer[2] <= 0.985):
+        return None
+    if _MIN_RING_RETRY * n <= inl.sum() < _MIN_RING_INLIERS * n:
+        # A faint step (a translucent skin about as grey as its ring: 10 grey levels, tau 9)
+        # ends the band by the first-departure rule on too few angles, yet the fit is the
+        # skin's edge (dev2 rim0032 / rim0034: 0.42 of the angles, ratio 0.91, right to 1 %).
+        # Read again as a region border within +-3 % of it (the ring's bolts lie further out):
+        # a real edge has its own gradient peak there on most angles (0.70 on both), a band of
+        # wear or sand ends raggedly. Only a check: the first departures place the edge (the
+        # outermost-peak read sat 2 % out on the ring's shading), and the tests below stand.
+        b2 = _boundary(img, e, np.random.default_rng(0), rounds=2, reach=0.03)
+        if (b2 is None or b2[1] < _MIN_RING_INLIERS or not _same(b2[0], e, 0.03)
+                or not _concentric_with(b2[0], outer, centre_frac=centre_frac)):
+            return None
+    elif inl.sum() < _MIN_RING_INLIERS * n:
         return None
     # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
     # on a plate, whose level on both sides is the plate's): a STEP, unlike the band both just
@@ -442,6 +458,9 @@ _MAX_SOFT = 0.35    # soft fraction of a border above which a shadow is looked f
 #: both bench rim groups read 0-0.08, median 0); a border that runs along a shadow over part of
 #: its length reads that part.
 _MAX_SOFT_OWN_EDGE = 0.15
+#: Border fit of a sharp read inside a soft outline that is taken without running along the
+#: outline's crisp side (a clean region border of its own: rims fit 0.8-1.0, sand-broken ones less).
+_STRONG_SHARP_FIT = 0.8
 
 
 def _sharp_steps(prof, step_px, half_px):
@@ -556,6 +575,7 @@ _MIN_BIG_FIT = 0.6          # border fit of a border much larger than the best-f
 # credibility asks: sand piled on a clamped plate's rim breaks its edge (fit 0.5) while inside
 # and outside differ everywhere (0.99); a lid beside it fits 1.0 with 1/11 of its area.
 _MIN_BIG_SUSTAINED = 0.9
+_MIN_BESIDE_AREA = 2.0      # area over the best-fitting border's, when that one lies outside it
 # A border broken over much of its length (sand heaped on a clamped plate's rim: fit 0.39-0.46
 # on renders whose ellipse is right to 1 px) is still credible when it parts two different
 # regions almost all round; a square plate's inscribed ellipse fits <= 0.32.
@@ -698,6 +718,15 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
     nb = _boundary(img, e, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
     if plate_edge(nb, _MIN_SHARP_INLIERS if lit else _MIN_BORDER_INLIERS):
         return soft, narrow(nb, "sharp") or nb
+    if (nb is not None and nb[1] >= _STRONG_SHARP_FIT and nb[2] >= _MIN_BIG_SUSTAINED and nb[0][3] < e[3]
+            and _soft_fraction(small, nb[0], sx) <= _MAX_SOFT_OWN_EDGE):
+        # A sharp read that is itself a clean region border (fits most lines, parts two regions
+        # nearly all round) and crisp all round is the plate's own edge, even when e's crisp
+        # side does not run along it: under a hard lamp the shadow's far edge on a light sheet
+        # is as crisp as the plate's (dev2 rim0042, black steel half on white card: the sharp
+        # read fit 0.95, sustained 0.98, soft 0.0, to 0.5 px; e's crisp points on the shadow).
+        # A nodal circle is a line (not sustained), a shadow's edge is soft somewhere.
+        return soft, nb
     for b in sorted(borders, key=lambda b: -b[0][2] * b[0][3]):
         if not _same(b[0], e) and plate_edge(b, _MIN_BORDER_INLIERS, _MAX_SOFT_OWN_EDGE):   # not e read again
             return soft, b
@@ -1060,6 +1089,14 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         strong += [b for b in credible if b[1] < 0.75 * best_fit
                    and (b[1] >= _MIN_BIG_FIT or b[2] >= _MIN_BIG_SUSTAINED)
                    and b[0][2] * b[0][3] >= 4.0 * top_area and not _encloses_a_fair_border(b, credible)]
+        # A lid or tape roll BESIDE the plate (outside it) is no part of it: a border parting two
+        # regions nearly all round with >= 2x its area joins too (dev2 rim0050: a 0.82 disc
+        # beside the plate, whose edge broken by sand fits 0.54 with 3.6x the area).
+        tops = [b[0] for b in credible if b[1] == best_fit]
+        strong += [b for b in credible if b[1] < 0.75 * best_fit and b[2] >= _MIN_BIG_SUSTAINED
+                   and b[0][2] * b[0][3] >= _MIN_BESIDE_AREA * top_area and not any(b is o for o in strong)
+                   and all(ellipse_distance(b[0], np.array([t[:2]]))[0] > 0 for t in tops)
+                   and not _encloses_a_fair_border(b, credible)]
         # A weaker border concentric with a strong one and enclosing it is the plate around its
         # nodal circles (a rim broken by sand piled on it), not clutter.
         strong += [b for b in credible if b[1] < 0.75 * best_fit and any(
@@ -1116,12 +1153,22 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             # A grainy band: sand piled against a clamped plate's rim, not a clamp ring.
             details["band_is_sand"] = True
             ring = None
-    if ring is not None and _soft_fraction(small, ring[0], sx) > 0.5:
+    end_soft = _soft_fraction(small, ring[0], sx) if ring is not None else 0.0
+    if end_soft > 0.5:
         # The band ends in a soft ramp: shading or wear on the plate, not the skin's edge - or
         # a ring's bevel, shaded across, with the skin's crisp edge further in.
         details["band_end_soft"] = True
         ring = _ring_past_a_bevel(small, g, best, ring, bounds, sx)
         if ring is not None:
+            details["ring_past_bevel"] = True
+    elif end_soft > _MAX_SOFT_OWN_EDGE:
+        # Soft over part of it: a skin's edge is crisp all round (0-0.08), so the band's end ran
+        # onto a bevel's ramp there (dev2 rim0038, a grey ring with bolts round a black skin:
+        # 0.51, the first departure 5 % out of the skin's edge, a 0.99 border). The skin's edge
+        # further in is taken when there is one; else the band's end stays the ring's edge.
+        past = _ring_past_a_bevel(small, g, best, ring, bounds, sx)
+        if past is not None:
+            ring = past
             details["ring_past_bevel"] = True
     if ring is not None and _soft_fraction(small, best, sx) > 0.5:
         # A smooth band with a SOFT outer edge: the plate's shadow on the table (a clamp ring's
