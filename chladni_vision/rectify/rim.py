@@ -738,6 +738,19 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
         nb2 = narrow(nb, "sharp") or narrow(nb, "outer")
         if nb2 is not None:
             return soft, nb2
+    if nb is not None and nb[0][3] < e[3] and _soft_fraction(small, nb[0], sx) <= _MAX_SOFT_OWN_EDGE:
+        # Under a soft shadow the plate can be as grey as the shadow beside it (brushed aluminium
+        # in a halo on white paper: inside and just outside alike on 60-75 % of the angles), so
+        # its edge parts no regions there, and the outline's few crisp points may lie on either.
+        # What is left of it is a crisp step: a crisp sharp read that, read again as a region
+        # border within +-3 %, finds an edge on most lines and stays crisp all round is the
+        # plate (dev2 rim0005 / rim0041 / rim0048: sharp reads 0.17-0.34 right to 1 px, the
+        # narrow reads 0.58-0.72, soft 0.03-0.04; the halo's outline 14-48 px off). A penumbra
+        # is soft; a blur that softens the plate's edge softens whatever lies inside it too.
+        b2 = _boundary(img, nb[0], np.random.default_rng(seed), reach=0.03, rule="outer", sx=sx)
+        if (b2 is not None and _same(b2[0], nb[0], 0.05) and b2[1] >= _MIN_BORDER_INLIERS and b2[0][3] < e[3]
+                and _soft_fraction(small, b2[0], sx) <= _MAX_SOFT_OWN_EDGE):
+            return soft, b2
     return soft, None
 
 
@@ -1195,7 +1208,10 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
     e_full = _scale_ellipse(best, sx)
     shadow_full = None if crescent_shadow is None or ring is not None or "soft band" == details.get("shadow") \
         else _scale_ellipse(crescent_shadow, sx)
-    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau, shadow=shadow_full)
+    # Inside a soft shadow the penumbra's ramp outside the plate can be the outermost strong
+    # step at full resolution: only crisp steps are the plate's edge there.
+    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau, shadow=shadow_full,
+                       sharp=mode == "outer" and details.get("shadow") == "soft border")
     if fit is None:
         return RimFit(False, "not circular: the rim's edge could not be followed at full resolution",
                       details=details)
@@ -1264,7 +1280,7 @@ def _robust_ellipse(q, tol, rng, iters=80, trim_rounds=3):
     return e2, inl
 
 
-def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shadow=None):
+def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shadow=None, sharp=False):
     """Edge points along the normals of e at full resolution and a robust ellipse fit.
 
     mode "step": the gradient peak of the given polarity (0: either) in the search window.
@@ -1274,7 +1290,8 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shad
     three parallel normals, smoothed along them), so no full-image filter is paid.
     ``shadow``: the outline of the plate's shadow (a hard crescent); normals where its far edge
     lies inside the search window outside e are left out (the outermost step there is the
-    shadow's, not the plate's).
+    shadow's, not the plate's). ``sharp`` (mode "outer", the plate found inside a soft shadow):
+    the outermost SHARP strong peak (a penumbra's ramp is no edge); lines without one are left out.
     Returns (ellipse, points (N, 2), inliers (N,) bool, residual_px) or None.
     """
     import cv2
@@ -1314,7 +1331,8 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shad
         # The outermost strong step of either sign (the plate's border, not the strongest edge:
         # sand piled inside a clamped rim makes a stronger step of the same sign).
         gs = np.abs(grad)
-        jr, _ = _outermost_peak(gs[:, ::-1], np.maximum(0.35 * gs.max(axis=1), 0.5))
+        sh = _sharp_steps(prof, step, _SHARP_HALF_PX)[:, ::-1] if sharp else None
+        jr, _ = _outermost_peak(gs[:, ::-1], np.maximum(0.35 * gs.max(axis=1), 0.5), sh)
         valid_mode = jr > 0
         j = np.clip(len(offs) - 1 - jr, 1, len(offs) - 2)
     else:
