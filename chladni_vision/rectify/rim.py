@@ -1719,7 +1719,12 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     H_circle = sol["H_circle_from_img"]
     if others:
         # The plane's orientation from both edges (mean of the two normals: the ring's outer edge
-        # is crisper, the rim is the plate's own), the plate's centre and radius from the rim alone.
+        # is crisper, the rim is the plate's own), and the plate's centre too: the two edges are
+        # concentric circles, so their centres under that plane are two estimates of one point,
+        # with errors of their own (sand piled on the skin's edge, a bevel or shadow on the
+        # ring's), and their mean is the better one on average (session 5, the rectify-only rim
+        # photos of dev, dev2, quick, held and the quick grid with a crisp ring: 15 nearer, 3
+        # farther; dev2 rim0034 2.6 -> 1.4 px, held rim0015 1.7 -> 0.9 px). The radius is the rim's.
         C_out = fit_conic(others[0])
         outs = [] if C_out is None else circle_poses(C_out, K)
         if outs:
@@ -1727,6 +1732,10 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
             nrm = sol["normal"] + n_out
             H_circle = _h_with_normal(nrm / np.linalg.norm(nrm), K, pts_u)
             details["tilt_from_ring_outer_deg"] = math.degrees(math.acos(min(1.0, n_out[2])))
+            H_out = _h_with_normal(nrm / np.linalg.norm(nrm), K, others[0])
+            c_o = apply_h(H_circle, apply_h(np.linalg.inv(H_out), [[0.0, 0.0]]))[0]   # rim radii
+            details["ring_outer_centre_offset"] = float(np.hypot(*c_o))
+            H_circle = np.array([[1, 0, -0.5 * c_o[0]], [0, 1, -0.5 * c_o[1]], [0, 0, 1.0]]) @ H_circle
     # Near-frontal views: a tilt theta flattens the rim's image by ~theta^2 / 2, so tilts below
     # sqrt(2 * _EDGE_SYSTEMATIC_PX / b) are within the edge's systematic error and
     # a noisy tilt would move the centre by ~R (R / D) theta. Such a view is taken as frontal.
