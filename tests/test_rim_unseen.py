@@ -46,3 +46,33 @@ def test_unseen_rim_photo(stem, why, centre_px, radius_pct, seed, scene):
     tp = r.truth["plate"]
     assert np.hypot(*np.subtract(rect.plate_center_px, tp["center_px"])) < centre_px, why
     assert abs(rect.plate_radius_px / tp["radius_px"] - 1.0) < radius_pct / 100.0, why
+
+
+# fresh rim0023 (seed 972 set): grey steel in a soft halo on wood, no pattern to see (d' 0.4).
+FRESH_23 = (2, 1360070757,
+            '{"model":"simply-supported-plate","m":6,"n":2,"phi_deg":94.84134356554492,"nu":0.3,"hub_ratio":null,"mix_deg":0.0,"radius_mm":200.0,"rig":{"plate":{"shape":"circle","center_mm":[0.0,0.0],"radius_mm":200.0}},"camera":{"image_size":[1350,1800],"camera_matrix":[[1863.4808042972961,0.0,674.5],[0.0,1863.4808042972961,899.5],[0.0,0.0,1.0]],"dist_coeffs":[0.022798671254988523,0.00010245959620642718,-5.604579903333724e-05,-0.00018346794189975858,0.0],"rms_px":null,"synthetic":true},"pose":{"tilt_deg":22.270702668274293,"tilt_azimuth_deg":40.00136162069366,"roll_deg":-23.616591834571693,"fill":0.5973232180472985,"distance_mm":null,"target_mm":[1.9572168214395735,9.91167693455294]},"sand":{"particles":"nodes","n_grains":11786,"line_width_over_a":0.04655742565123861,"width_variation":0.5312626572331729,"raggedness":0.529271454860031,"clump_fraction":0.14187928415661005,"stray_fraction":0.09327986636926915,"settling":0.7107981755432144,"spill_fraction":0.013331755029913838,"grain_mm":0.3855332733967862,"grain_size_spread":0.3659793169432065,"colour":"coffee","colour_spread":0.24643027679293472,"continuous":0.0},"superposition":null,"look":{"plate":"grey-steel","table":"wood","clutter":1,"ring_mm":null,"bolt_mm":null,"frame":"white-card","wear":0.8142436526741658,"centre_bolt":false},"degrade":{"defocus_px":0.8281175245780399,"motion_px":1.4365186922717788,"motion_angle_deg":140.0463331899382,"lens_blur_px":0.5673329638138711,"vignetting":0.2577939913629613,"light_gradient":0.2838778935271102,"light_angle_deg":38.01666938130268,"glare":0.0052331839533319435,"streaks":2,"exposure":0.8561496431250966,"noise":3.8116717660862536,"white_balance_error":0.09007863001202293,"sharpen":0.3796113618035308,"jpeg_quality":78,"hard_light":0.0,"phone":0.0}}')
+
+
+@pytest.mark.slow
+def test_texture_without_a_pattern_decides_no_pose():
+    """The half-turn votes read texture here (0.083 / 0.085, both for the wrong pose: 61 px off
+    with the rim right to 1 px); the wrong pose's centre is no local maximum of the correlation
+    (margins -0.12 / -0.16), so the vote is undecided and the aim rule takes the right one."""
+    import cv2
+
+    tol_px, seed, scene = FRESH_23
+    r = render(scene_from_dict(json.loads(scene)), seed=seed)
+    grey = cv2.imdecode(np.frombuffer(r.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    rect = rectify(grey, r.rig, r.camera)
+    assert rect and rect.details["pose_choice"] != "point symmetry of the pattern"
+    assert np.hypot(*np.subtract(rect.plate_center_px, r.truth["plate"]["center_px"])) < tol_px
+
+
+def test_symmetry_choice_needs_a_local_maximum():
+    """Votes for a pose decide only when that pose's centre beats the points around it."""
+    from chladni_vision.rectify.rim import _symmetry_choice
+
+    assert _symmetry_choice((0.3, 0.3, 0.1, -0.2)) == 0
+    assert _symmetry_choice((-0.3, -0.3, -0.2, 0.1)) == 1
+    assert _symmetry_choice((0.3, 0.3, -0.1, 0.2)) is None      # pose 0's centre no maximum
+    assert _symmetry_choice((0.02, 0.02, 0.1, 0.1)) is None     # votes too small

@@ -1490,8 +1490,10 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
     other pose maps the true centre elsewhere, by its ``alternative_center_shift``). In each
     pose's top view (read from the reduced photo, high-passed, rim excluded) the correlation of
     the view with its half turn is compared at the two candidate centres: z_k = (that view's
-    correlation at candidate 0) - (at candidate 1). Returns (z0, z1), positive favouring pose
-    0, or None when there is no reduced image.
+    correlation at candidate 0) - (at candidate 1). Returns (z0, z1, m0, m1): the votes,
+    positive favouring pose 0, and each view's local margin (its own centre's correlation over
+    the best of 7 points as far from it as the other candidate, in the other directions); None
+    when there is no reduced image.
     """
     import cv2
 
@@ -1512,7 +1514,7 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
     fine = np.broadcast_to(np.arange(2 * R + 1, dtype=np.float32)[None, :] / 8.0, X.shape).copy()
     img = small.astype(np.float32)
     centres = [apply_h(np.linalg.inv(s_["H_circle_from_img"]), [[0.0, 0.0]])[0] for s_ in sols]
-    z = []
+    z, local = [], []
     for k, s_ in enumerate(sols):
         H = s_["H_circle_from_img"]
         q = apply_h(np.linalg.inv(H), grid)
@@ -1549,17 +1551,36 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
         at_other = float((a * turned).sum()) / e
         at_own = float((a * a[::-1, ::-1]).sum()) / e
         z.append(at_own - at_other if k == 0 else at_other - at_own)
-    return float(z[0]), float(z[1])
+        # The vote compares two points only; a pattern's centre is a local MAXIMUM of the
+        # half-turn correlation. Against 7 points as far from this view's centre as the other
+        # candidate, in the other directions: how much the centre beats the best of them (< 0
+        # where there is no pattern to read, only texture: fresh rim0023, d' 0.4, votes
+        # 0.083 / 0.085 for the wrong pose, 61 px; its margins -0.12 / -0.16).
+        d = float(np.hypot(*p_other))
+        phi0 = math.atan2(p_other[1], p_other[0])
+        near = []
+        for j in range(1, 8):
+            px_, py_ = d * math.cos(phi0 + j * math.pi / 4), d * math.sin(phi0 + j * math.pi / 4)
+            rx = np.broadcast_to((2 * R + 2 * R * px_) - idx[None, :], a.shape)
+            ry = np.broadcast_to((2 * R + 2 * R * py_) - idx[:, None], a.shape)
+            tq = cv2.remap(a, np.ascontiguousarray(rx, np.float32), np.ascontiguousarray(ry, np.float32),
+                           cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            near.append(float((a * tq).sum()) / e)
+        local.append(at_own - max(near))
+    return float(z[0]), float(z[1]), float(local[0]), float(local[1])
 
 
 def _symmetry_choice(z):
-    """The pose index the symmetry votes decide (None: undecided)."""
+    """The pose index the symmetry votes (z0, z1, local margin 0, local margin 1) decide (None:
+    undecided). The chosen pose's centre must also beat, in its own view, the points around it
+    as far away as the other candidate (a local maximum: a pattern, not texture)."""
     if z is None:
         return None
     tot = z[0] + z[1]
     if abs(tot) < _SYM_MIN_VOTE or min(z[0] * np.sign(tot), z[1] * np.sign(tot)) < -_SYM_MAX_CONTRA:
         return None
-    return 0 if tot > 0 else 1
+    k = 0 if tot > 0 else 1
+    return k if z[2 + k] > 0 else None
 
 
 def _affine_h(ellipse_u) -> np.ndarray:
