@@ -352,6 +352,9 @@ def _row_medians(prof, mask):
 #: A clamp ring's inner edge is a clean circle: its band ends on it at most angles (sand or wear
 #: on a plate ends a "band" raggedly, on half of them).
 _MIN_RING_INLIERS = 0.55
+#: ... or, from this fraction up, when the edge read again as a region border (its own gradient
+#: peak) fits >= _MIN_RING_INLIERS.
+_MIN_RING_RETRY = 0.35
 
 
 def _ring_inner(img, outer, n=180, centre_frac=0.03):
@@ -381,8 +384,21 @@ def _ring_inner(img, outer, n=180, centre_frac=0.03):
     if fit is None:
         return None
     e, inl = fit
-    if (inl.sum() < _MIN_RING_INLIERS * n or not _concentric_with(e, outer, centre_frac=centre_frac)
-            or not 0.6 <= e[2] / outer[2] <= 0.985):
+    if not (_concentric_with(e, outer, centre_frac=centre_frac) and 0.6 <= e[2] / outer[2] <= 0.985):
+        return None
+    if _MIN_RING_RETRY * n <= inl.sum() < _MIN_RING_INLIERS * n:
+        # A faint step (a translucent skin about as grey as its ring: 10 grey levels, tau 9)
+        # ends the band by the first-departure rule on too few angles, yet the fit is the
+        # skin's edge (dev2 rim0032 / rim0034: 0.42 of the angles, ratio 0.91, right to 1 %).
+        # Read again as a region border within +-3 % of it (the ring's bolts lie further out):
+        # a real edge has its own gradient peak there on most angles (0.70 on both), a band of
+        # wear or sand ends raggedly. Only a check: the first departures place the edge (the
+        # outermost-peak read sat 2 % out on the ring's shading), and the tests below stand.
+        b2 = _boundary(img, e, np.random.default_rng(0), rounds=2, reach=0.03)
+        if (b2 is None or b2[1] < _MIN_RING_INLIERS or not _same(b2[0], e, 0.03)
+                or not _concentric_with(b2[0], outer, centre_frac=centre_frac)):
+            return None
+    elif inl.sum() < _MIN_RING_INLIERS * n:
         return None
     # What lies inside must stay unlike the band (a membrane), not return to it (a sand line
     # on a plate, whose level on both sides is the plate's): a STEP, unlike the band both just
@@ -442,6 +458,9 @@ _MAX_SOFT = 0.35    # soft fraction of a border above which a shadow is looked f
 #: both bench rim groups read 0-0.08, median 0); a border that runs along a shadow over part of
 #: its length reads that part.
 _MAX_SOFT_OWN_EDGE = 0.15
+#: Border fit of a sharp read inside a soft outline that is taken without running along the
+#: outline's crisp side (a clean region border of its own: rims fit 0.8-1.0, sand-broken ones less).
+_STRONG_SHARP_FIT = 0.8
 
 
 def _sharp_steps(prof, step_px, half_px):
@@ -556,6 +575,7 @@ _MIN_BIG_FIT = 0.6          # border fit of a border much larger than the best-f
 # credibility asks: sand piled on a clamped plate's rim breaks its edge (fit 0.5) while inside
 # and outside differ everywhere (0.99); a lid beside it fits 1.0 with 1/11 of its area.
 _MIN_BIG_SUSTAINED = 0.9
+_MIN_BESIDE_AREA = 2.0      # area over the best-fitting border's, when that one lies outside it
 # A border broken over much of its length (sand heaped on a clamped plate's rim: fit 0.39-0.46
 # on renders whose ellipse is right to 1 px) is still credible when it parts two different
 # regions almost all round; a square plate's inscribed ellipse fits <= 0.32.
@@ -698,6 +718,15 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
     nb = _boundary(img, e, np.random.default_rng(seed), rule="sharp", sx=sx, reach=0.2)
     if plate_edge(nb, _MIN_SHARP_INLIERS if lit else _MIN_BORDER_INLIERS):
         return soft, narrow(nb, "sharp") or nb
+    if (nb is not None and nb[1] >= _STRONG_SHARP_FIT and nb[2] >= _MIN_BIG_SUSTAINED and nb[0][3] < e[3]
+            and _soft_fraction(small, nb[0], sx) <= _MAX_SOFT_OWN_EDGE):
+        # A sharp read that is itself a clean region border (fits most lines, parts two regions
+        # nearly all round) and crisp all round is the plate's own edge, even when e's crisp
+        # side does not run along it: under a hard lamp the shadow's far edge on a light sheet
+        # is as crisp as the plate's (dev2 rim0042, black steel half on white card: the sharp
+        # read fit 0.95, sustained 0.98, soft 0.0, to 0.5 px; e's crisp points on the shadow).
+        # A nodal circle is a line (not sustained), a shadow's edge is soft somewhere.
+        return soft, nb
     for b in sorted(borders, key=lambda b: -b[0][2] * b[0][3]):
         if not _same(b[0], e) and plate_edge(b, _MIN_BORDER_INLIERS, _MAX_SOFT_OWN_EDGE):   # not e read again
             return soft, b
@@ -709,6 +738,19 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
         nb2 = narrow(nb, "sharp") or narrow(nb, "outer")
         if nb2 is not None:
             return soft, nb2
+    if nb is not None and nb[0][3] < e[3] and _soft_fraction(small, nb[0], sx) <= _MAX_SOFT_OWN_EDGE:
+        # Under a soft shadow the plate can be as grey as the shadow beside it (brushed aluminium
+        # in a halo on white paper: inside and just outside alike on 60-75 % of the angles), so
+        # its edge parts no regions there, and the outline's few crisp points may lie on either.
+        # What is left of it is a crisp step: a crisp sharp read that, read again as a region
+        # border within +-3 %, finds an edge on most lines and stays crisp all round is the
+        # plate (dev2 rim0005 / rim0041 / rim0048: sharp reads 0.17-0.34 right to 1 px, the
+        # narrow reads 0.58-0.72, soft 0.03-0.04; the halo's outline 14-48 px off). A penumbra
+        # is soft; a blur that softens the plate's edge softens whatever lies inside it too.
+        b2 = _boundary(img, nb[0], np.random.default_rng(seed), reach=0.03, rule="outer", sx=sx)
+        if (b2 is not None and _same(b2[0], nb[0], 0.05) and b2[1] >= _MIN_BORDER_INLIERS and b2[0][3] < e[3]
+                and _soft_fraction(small, b2[0], sx) <= _MAX_SOFT_OWN_EDGE):
+            return soft, b2
     return soft, None
 
 
@@ -1060,6 +1102,14 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
         strong += [b for b in credible if b[1] < 0.75 * best_fit
                    and (b[1] >= _MIN_BIG_FIT or b[2] >= _MIN_BIG_SUSTAINED)
                    and b[0][2] * b[0][3] >= 4.0 * top_area and not _encloses_a_fair_border(b, credible)]
+        # A lid or tape roll BESIDE the plate (outside it) is no part of it: a border parting two
+        # regions nearly all round with >= 2x its area joins too (dev2 rim0050: a 0.82 disc
+        # beside the plate, whose edge broken by sand fits 0.54 with 3.6x the area).
+        tops = [b[0] for b in credible if b[1] == best_fit]
+        strong += [b for b in credible if b[1] < 0.75 * best_fit and b[2] >= _MIN_BIG_SUSTAINED
+                   and b[0][2] * b[0][3] >= _MIN_BESIDE_AREA * top_area and not any(b is o for o in strong)
+                   and all(ellipse_distance(b[0], np.array([t[:2]]))[0] > 0 for t in tops)
+                   and not _encloses_a_fair_border(b, credible)]
         # A weaker border concentric with a strong one and enclosing it is the plate around its
         # nodal circles (a rim broken by sand piled on it), not clutter.
         strong += [b for b in credible if b[1] < 0.75 * best_fit and any(
@@ -1116,12 +1166,22 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
             # A grainy band: sand piled against a clamped plate's rim, not a clamp ring.
             details["band_is_sand"] = True
             ring = None
-    if ring is not None and _soft_fraction(small, ring[0], sx) > 0.5:
+    end_soft = _soft_fraction(small, ring[0], sx) if ring is not None else 0.0
+    if end_soft > 0.5:
         # The band ends in a soft ramp: shading or wear on the plate, not the skin's edge - or
         # a ring's bevel, shaded across, with the skin's crisp edge further in.
         details["band_end_soft"] = True
         ring = _ring_past_a_bevel(small, g, best, ring, bounds, sx)
         if ring is not None:
+            details["ring_past_bevel"] = True
+    elif end_soft > _MAX_SOFT_OWN_EDGE:
+        # Soft over part of it: a skin's edge is crisp all round (0-0.08), so the band's end ran
+        # onto a bevel's ramp there (dev2 rim0038, a grey ring with bolts round a black skin:
+        # 0.51, the first departure 5 % out of the skin's edge, a 0.99 border). The skin's edge
+        # further in is taken when there is one; else the band's end stays the ring's edge.
+        past = _ring_past_a_bevel(small, g, best, ring, bounds, sx)
+        if past is not None:
+            ring = past
             details["ring_past_bevel"] = True
     if ring is not None and _soft_fraction(small, best, sx) > 0.5:
         # A smooth band with a SOFT outer edge: the plate's shadow on the table (a clamp ring's
@@ -1148,7 +1208,10 @@ def find_rim(grey, *, hint=None, seed: int = 0, max_side: int = _MAX_SIDE) -> Ri
     e_full = _scale_ellipse(best, sx)
     shadow_full = None if crescent_shadow is None or ring is not None or "soft band" == details.get("shadow") \
         else _scale_ellipse(crescent_shadow, sx)
-    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau, shadow=shadow_full)
+    # Inside a soft shadow the penumbra's ramp outside the plate can be the outermost strong
+    # step at full resolution: only crisp steps are the plate's edge there.
+    fit = _refine_full(g, e_full, pol, sx, seed, mode=mode, tau=tau, shadow=shadow_full,
+                       sharp=mode == "outer" and details.get("shadow") == "soft border")
     if fit is None:
         return RimFit(False, "not circular: the rim's edge could not be followed at full resolution",
                       details=details)
@@ -1217,7 +1280,7 @@ def _robust_ellipse(q, tol, rng, iters=80, trim_rounds=3):
     return e2, inl
 
 
-def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shadow=None):
+def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shadow=None, sharp=False):
     """Edge points along the normals of e at full resolution and a robust ellipse fit.
 
     mode "step": the gradient peak of the given polarity (0: either) in the search window.
@@ -1227,7 +1290,8 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shad
     three parallel normals, smoothed along them), so no full-image filter is paid.
     ``shadow``: the outline of the plate's shadow (a hard crescent); normals where its far edge
     lies inside the search window outside e are left out (the outermost step there is the
-    shadow's, not the plate's).
+    shadow's, not the plate's). ``sharp`` (mode "outer", the plate found inside a soft shadow):
+    the outermost SHARP strong peak (a penumbra's ramp is no edge); lines without one are left out.
     Returns (ellipse, points (N, 2), inliers (N,) bool, residual_px) or None.
     """
     import cv2
@@ -1267,7 +1331,8 @@ def _refine_full(g, e, polarity, sx, seed, n=720, *, mode="step", tau=None, shad
         # The outermost strong step of either sign (the plate's border, not the strongest edge:
         # sand piled inside a clamped rim makes a stronger step of the same sign).
         gs = np.abs(grad)
-        jr, _ = _outermost_peak(gs[:, ::-1], np.maximum(0.35 * gs.max(axis=1), 0.5))
+        sh = _sharp_steps(prof, step, _SHARP_HALF_PX)[:, ::-1] if sharp else None
+        jr, _ = _outermost_peak(gs[:, ::-1], np.maximum(0.35 * gs.max(axis=1), 0.5), sh)
         valid_mode = jr > 0
         j = np.clip(len(offs) - 1 - jr, 1, len(offs) - 2)
     else:
@@ -1425,8 +1490,10 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
     other pose maps the true centre elsewhere, by its ``alternative_center_shift``). In each
     pose's top view (read from the reduced photo, high-passed, rim excluded) the correlation of
     the view with its half turn is compared at the two candidate centres: z_k = (that view's
-    correlation at candidate 0) - (at candidate 1). Returns (z0, z1), positive favouring pose
-    0, or None when there is no reduced image.
+    correlation at candidate 0) - (at candidate 1). Returns (z0, z1, m0, m1): the votes,
+    positive favouring pose 0, and each view's local margin (its own centre's correlation over
+    the best of 7 points as far from it as the other candidate, in the other directions); None
+    when there is no reduced image.
     """
     import cv2
 
@@ -1447,7 +1514,7 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
     fine = np.broadcast_to(np.arange(2 * R + 1, dtype=np.float32)[None, :] / 8.0, X.shape).copy()
     img = small.astype(np.float32)
     centres = [apply_h(np.linalg.inv(s_["H_circle_from_img"]), [[0.0, 0.0]])[0] for s_ in sols]
-    z = []
+    z, local = [], []
     for k, s_ in enumerate(sols):
         H = s_["H_circle_from_img"]
         q = apply_h(np.linalg.inv(H), grid)
@@ -1484,17 +1551,36 @@ def _symmetry_votes(rim: RimFit, cam, sols, size):
         at_other = float((a * turned).sum()) / e
         at_own = float((a * a[::-1, ::-1]).sum()) / e
         z.append(at_own - at_other if k == 0 else at_other - at_own)
-    return float(z[0]), float(z[1])
+        # The vote compares two points only; a pattern's centre is a local MAXIMUM of the
+        # half-turn correlation. Against 7 points as far from this view's centre as the other
+        # candidate, in the other directions: how much the centre beats the best of them (< 0
+        # where there is no pattern to read, only texture: fresh rim0023, d' 0.4, votes
+        # 0.083 / 0.085 for the wrong pose, 61 px; its margins -0.12 / -0.16).
+        d = float(np.hypot(*p_other))
+        phi0 = math.atan2(p_other[1], p_other[0])
+        near = []
+        for j in range(1, 8):
+            px_, py_ = d * math.cos(phi0 + j * math.pi / 4), d * math.sin(phi0 + j * math.pi / 4)
+            rx = np.broadcast_to((2 * R + 2 * R * px_) - idx[None, :], a.shape)
+            ry = np.broadcast_to((2 * R + 2 * R * py_) - idx[:, None], a.shape)
+            tq = cv2.remap(a, np.ascontiguousarray(rx, np.float32), np.ascontiguousarray(ry, np.float32),
+                           cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            near.append(float((a * tq).sum()) / e)
+        local.append(at_own - max(near))
+    return float(z[0]), float(z[1]), float(local[0]), float(local[1])
 
 
 def _symmetry_choice(z):
-    """The pose index the symmetry votes decide (None: undecided)."""
+    """The pose index the symmetry votes (z0, z1, local margin 0, local margin 1) decide (None:
+    undecided). The chosen pose's centre must also beat, in its own view, the points around it
+    as far away as the other candidate (a local maximum: a pattern, not texture)."""
     if z is None:
         return None
     tot = z[0] + z[1]
     if abs(tot) < _SYM_MIN_VOTE or min(z[0] * np.sign(tot), z[1] * np.sign(tot)) < -_SYM_MAX_CONTRA:
         return None
-    return 0 if tot > 0 else 1
+    k = 0 if tot > 0 else 1
+    return k if z[2 + k] > 0 else None
 
 
 def _affine_h(ellipse_u) -> np.ndarray:
@@ -1654,7 +1740,12 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
     H_circle = sol["H_circle_from_img"]
     if others:
         # The plane's orientation from both edges (mean of the two normals: the ring's outer edge
-        # is crisper, the rim is the plate's own), the plate's centre and radius from the rim alone.
+        # is crisper, the rim is the plate's own), and the plate's centre too: the two edges are
+        # concentric circles, so their centres under that plane are two estimates of one point,
+        # with errors of their own (sand piled on the skin's edge, a bevel or shadow on the
+        # ring's), and their mean is the better one on average (session 5, the rectify-only rim
+        # photos of dev, dev2, quick, held and the quick grid with a crisp ring: 15 nearer, 3
+        # farther; dev2 rim0034 2.6 -> 1.4 px, held rim0015 1.7 -> 0.9 px). The radius is the rim's.
         C_out = fit_conic(others[0])
         outs = [] if C_out is None else circle_poses(C_out, K)
         if outs:
@@ -1662,6 +1753,10 @@ def rectify_rim(grey, camera: Camera | None = None, radius_mm: float | None = No
             nrm = sol["normal"] + n_out
             H_circle = _h_with_normal(nrm / np.linalg.norm(nrm), K, pts_u)
             details["tilt_from_ring_outer_deg"] = math.degrees(math.acos(min(1.0, n_out[2])))
+            H_out = _h_with_normal(nrm / np.linalg.norm(nrm), K, others[0])
+            c_o = apply_h(H_circle, apply_h(np.linalg.inv(H_out), [[0.0, 0.0]]))[0]   # rim radii
+            details["ring_outer_centre_offset"] = float(np.hypot(*c_o))
+            H_circle = np.array([[1, 0, -0.5 * c_o[0]], [0, 1, -0.5 * c_o[1]], [0, 0, 1.0]]) @ H_circle
     # Near-frontal views: a tilt theta flattens the rim's image by ~theta^2 / 2, so tilts below
     # sqrt(2 * _EDGE_SYSTEMATIC_PX / b) are within the edge's systematic error and
     # a noisy tilt would move the centre by ~R (R / D) theta. Such a view is taken as frontal.
