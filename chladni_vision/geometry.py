@@ -821,7 +821,7 @@ def nodal_evidence(sand) -> np.ndarray:
     # (one reading asks for it two to four times: measure, its centre search, the pattern check)
     key = (id(sand.density), sand.density.__array_interface__["data"][0], sand.density.shape,
            id(sand.plate_mask), float(sand.density[::41, ::41].sum()),
-           *(d.get(k) for k in ("width_over_a", "threshold", "work_radius_px", "work_scale")))
+           *(d.get(k) for k in ("width_over_a", "threshold", "work_radius_px", "work_scale", "rim_antinode")))
     if _EVIDENCE_CACHE.get("key") != key:
         e = powder_evidence(sand.density, sand.plate_mask, d)
         e.flags.writeable = False           # shared by the callers
@@ -845,10 +845,9 @@ POWDER_CENTRE_HEAP_OVER_A = 0.04
 POWDER_CENTRE_HEAP_RATIO = 2.0
 POWDER_CENTRE_HEAP_MIN_OF_THRESHOLD = 0.25
 #: Beyond this radius (over a) powder against a free edge's rim (an antinode there) counts as a
-#: mound however thin the rim margin leaves it ...
+#: mound however thin the rim margin leaves it (unless the reading takes the rim for a node:
+#: segment details["rim_antinode"] False, see powder_evidence).
 POWDER_RIM_BAND_OVER_A = 0.94
-#: ... and from here (fading in over 0.03 a) faint powder lowers the evidence as it is.
-POWDER_RIM_FADE_OVER_A = 0.90
 #: A free edge's rim mound cut off by the rim margin, seen in segment's rim_profile: the density
 #: rises over the last POWDER_RIM_RISE_FROM_OVER_A of the radius by POWDER_RIM_RISE_MIN at least,
 #: and gradually, like a mound (at 0.975-0.985 a already POWDER_RIM_RISE_SHAPE of the rise out to
@@ -936,7 +935,13 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     the opening once the rim margin has cut it: beyond POWDER_RIM_BAND_OVER_A the plain density
     marks mounds, and near the rim the faint powder lowers the evidence as it is; when the rim
     margin has cut the rim mound off altogether, segment's rim_profile shows it (_rim_mound) and
-    the ring just outside the disc is a mound where its foot shows.
+    the ring just outside the disc is a mound where its foot shows. A clamped or supported rim is
+    a node: no powder rests against it, and what the rim band shows there (the plate's edge, a
+    bevel or shadow, blur, a streak crossing the rim) is no mound. The image alone rarely tells
+    the two apart (a free edge's rim powder is mostly cut off by the rim margin, and an edge step
+    looks alike), so ``details["rim_antinode"] = False`` reads the rim as a node (no rim mounds:
+    the outer bare band stays open to the rim), and the pipeline keeps the reading whose mode
+    explains the powder's mound field better (:func:`mound_field_score`).
 
     density: segment's density (float in [0, 1]); plate: the analysed disc (bool); details:
     segment's details (``width_over_a``, ``threshold``, ``work_radius_px``, ``work_scale``; the
@@ -963,8 +968,10 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
     opened = cv2.morphologyEx(raw, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
     t = float(details.get("threshold", 0.3))
     mound = opened > t
-    rim = r > POWDER_RIM_BAND_OVER_A
-    mound[rim] |= raw[rim] > t
+    rim_antinode = details.get("rim_antinode", True) is not False
+    if rim_antinode:
+        rim = r > POWDER_RIM_BAND_OVER_A
+        mound[rim] |= raw[rim] > t
     # The centre is an antinode of every m = 0 mode (J_0's maximum) and a node of every m >= 1
     # one: a heap there is a mound however faint against the threshold (its extent: half height
     # over the bare level round it) when it is ringed all round by bare plate (the nodal circle
@@ -991,7 +998,7 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
             _, lab_c = cv2.connectedComponents(((ob > 0.5 * (c_lvl + b_lvl)) & (rb < 0.3)).astype(np.uint8))
             ids = np.unique(lab_c[core & (lab_c > 0)])
             mound[box] |= np.isin(lab_c, ids) & (lab_c > 0)
-    if _rim_mound(details.get("rim_profile")):
+    if rim_antinode and _rim_mound(details.get("rim_profile")):
         # The rim mound lies beyond the analysed disc: the outer nodal circle is midway to it.
         # It is as modulated as the mode (w ~ cos m theta at the rim: bare where a diameter meets
         # the rim), so it stands only at the angles where its foot shows inside the disc.
@@ -1018,11 +1025,45 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
         bare[small[lab] & (lab > 0)] = 0
     dist = cv2.distanceTransform(bare, cv2.DIST_L2, 3)
     e = np.minimum(dist / max(POWDER_RAMP_OF_WIDTH * width * Rh, 1.0), 1.0)
-    fade = np.clip((r - POWDER_RIM_FADE_OVER_A) / 0.03, 0.0, 1.0)
-    e *= 1.0 - fade * np.sqrt(np.clip(raw, 0.0, 1.0))
+    # (No fade of the evidence by the faint density near the rim: the density there is as often
+    # the plate's edge, its blur or noise as powder, and lowering the evidence by it made a ridge
+    # ~0.1 a inside every rim, a spurious outer circle on clamped and supported plates.)
     e = cv2.resize(e.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
     e[~plate] = 0
     return e
+
+
+def mound_field_score(density, plate, center_px, radius_px, model: str, m: int, n: int,
+                      phi_deg: float | None = None, *, step: int = 3) -> float:
+    """How well a mode explains light powder on the antinodes: Spearman's rank correlation over
+    the plate between the powder density and the mode's amplitude |w| = |R(r) cos m(theta - phi)|.
+
+    Powder gathers where the plate moves most, so its density grows with |w|, by a law that
+    depends on the powder, the amplitude and the light (saturating, thresholded): a rank
+    correlation asks only that it grows. Unlike the pattern check on the nodal evidence, this
+    judges every reading of the same powder on the same map, whatever each reading took for the
+    nodal lines: e.g. whether the rim is an antinode with powder against it (free edge) or a node
+    (clamped / supported) that leaves it bare. Every ``step``-th pixel each way; -1 for a mode
+    that does not exist. phi_deg: an antinodal direction (0 when None).
+    """
+    from scipy.stats import spearmanr
+
+    from . import physics
+
+    try:
+        mode = physics.get_mode(model, int(m), int(n))
+    except (ValueError, KeyError):
+        return -1.0
+    d = np.asarray(density)[::step, ::step]
+    sel = np.asarray(plate)[::step, ::step]
+    yy, xx = np.nonzero(sel)
+    if yy.size < 50:
+        return -1.0
+    x, y = xx * step - float(center_px[0]), yy * step - float(center_px[1])
+    r = np.minimum(np.hypot(x, y) / float(radius_px), 1.0)
+    w = np.abs(physics.mode_shape(mode, r, np.arctan2(y, x), 0.0 if phi_deg is None else float(phi_deg)))
+    c = spearmanr(w, d[yy, xx]).correlation
+    return float(c) if np.isfinite(c) else -1.0
 
 
 #: Rim cue calibration (see _rim_is_nodal): centre and slope of the logistic in the rim score,

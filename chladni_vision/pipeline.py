@@ -20,6 +20,8 @@ import os
 import time
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from . import result as R
 from .result import Result
 
@@ -367,6 +369,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         lap("colour_retry", t0)
     if pol is not None:
         res.details["polarity"] = pol
+    if reading.rim is not None:
+        res.details["powder_rim"] = reading.rim
     st.sand, st.geometry, st.pattern = reading.sand, reading.geometry, reading.pattern
     st.measurement, st.identification = reading.measurement, reading.identification
     res.particles = st.sand.particles
@@ -453,6 +457,9 @@ class Reading:
     measurement: object = None
     identification: object = None
     identify_ms: float = 0.0
+    #: powder only: the mound-field scores of the free-edge and nodal-rim readings and which
+    #: was kept (None when the rim band changed nothing)
+    rim: dict | None = None
 
     @property
     def pattern_score(self) -> float:
@@ -477,6 +484,65 @@ class Reading:
 
 
 def _read(sand, top, ring, models, identify_kw) -> Reading:
+    """geometry.measure, then (when it found nodal lines) the pattern check's polar evidence
+    and identify.identify, on one reading of the sand. Powder on the antinodes is read twice
+    when the rim band changes its evidence: with the rim as a free edge's antinode (powder
+    against it is a mound) and as a node (:func:`_powder_rim_reading`)."""
+    first = _read_once(sand, top, ring, models, identify_kw)
+    if sand.particles != "antinodes" or (sand.details or {}).get("rim_antinode") is not None:
+        return first
+    return _powder_rim_reading(first, top, ring, models, identify_kw)
+
+
+#: The nodal-rim reading of powder replaces the free-edge one when its mode's mound field
+#: (geometry.mound_field_score) beats the other's by more than this.
+RIM_NODE_MARGIN = 0.0
+
+
+def _reading_label(reading):
+    """(model, m, n, phi_deg) of a reading's mode (its best guess when no clean mode), or None."""
+    ident = reading.identification
+    if ident is None:
+        return None
+    if ident:
+        return ident.model, ident.m, ident.n, ident.pattern_phi_deg
+    g = ident.best_guess or {}
+    if g.get("model") is None:
+        return None
+    return g["model"], g["m"], g["n"], ident.pattern_phi_deg
+
+
+def _powder_rim_reading(first: Reading, top, ring, models, identify_kw) -> Reading:
+    """Powder: is the rim an antinode (a free edge, powder against it) or a node (clamped or
+    supported, bare)? The rim band rarely says (a free edge's rim powder is mostly beyond the rim
+    margin, a clamped plate's edge, bevel or shadow looks alike there), and the two readings put
+    the outer nodal circle differently (free: midway to the rim; node: none, the band open to the
+    rim). Both are read, and the one whose mode explains the powder itself better is kept: the
+    rank correlation of the density with the mode's |w| (geometry.mound_field_score), one map for
+    both readings (each reading's pattern score is on its own evidence, which favours the reading
+    that drew its own lines). Returns ``first`` when the rim band changed nothing."""
+    from .geometry import mound_field_score, nodal_evidence
+
+    sand = first.sand
+    node_sand = replace(sand, details={**(sand.details or {}), "rim_antinode": False})
+    e_free = np.array(nodal_evidence(sand), copy=True)
+    if np.array_equal(nodal_evidence(node_sand), e_free):
+        return first
+    second = _read_once(node_sand, top, ring, models, identify_kw)
+
+    def score(reading):
+        lab = _reading_label(reading)
+        return -1.0 if lab is None else mound_field_score(sand.density, sand.plate_mask, top.center_px,
+                                                          top.radius_px, *lab)
+
+    s_free, s_node = score(first), score(second)
+    keep = second if s_node > s_free + RIM_NODE_MARGIN else first
+    keep.rim = {"free_edge": round(s_free, 4), "nodal_rim": round(s_node, 4),
+                "kept": "nodal_rim" if keep is second else "free_edge"}
+    return keep
+
+
+def _read_once(sand, top, ring, models, identify_kw) -> Reading:
     """geometry.measure, then (when it found nodal lines) the pattern check's polar evidence
     and identify.identify, on one reading of the sand."""
     from .geometry import measure, nodal_evidence
