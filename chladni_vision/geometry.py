@@ -1034,7 +1034,7 @@ def powder_evidence(density, plate, details=None) -> np.ndarray:
 
 
 def mound_field_score(density, plate, center_px, radius_px, model: str, m: int, n: int,
-                      phi_deg: float | None = None, *, step: int = 3) -> float:
+                      phi_deg: float | None = None, *, step: int = 5) -> float:
     """How well a mode explains light powder on the antinodes: Spearman's rank correlation over
     the plate between the powder density and the mode's amplitude |w| = |R(r) cos m(theta - phi)|.
 
@@ -1043,8 +1043,9 @@ def mound_field_score(density, plate, center_px, radius_px, model: str, m: int, 
     correlation asks only that it grows. Unlike the pattern check on the nodal evidence, this
     judges every reading of the same powder on the same map, whatever each reading took for the
     nodal lines: e.g. whether the rim is an antinode with powder against it (free edge) or a node
-    (clamped / supported) that leaves it bare. Every ``step``-th pixel each way; -1 for a mode
-    that does not exist. phi_deg: an antinodal direction (0 when None).
+    (clamped / supported) that leaves it bare. Every ``step``-th pixel each way (~20k samples on
+    the pipeline's top view; R(r) from a 513-point table: ~3 ms); -1 for a mode that does not
+    exist. phi_deg: an antinodal direction (0 when None).
     """
     from scipy.stats import spearmanr
 
@@ -1061,7 +1062,10 @@ def mound_field_score(density, plate, center_px, radius_px, model: str, m: int, 
         return -1.0
     x, y = xx * step - float(center_px[0]), yy * step - float(center_px[1])
     r = np.minimum(np.hypot(x, y) / float(radius_px), 1.0)
-    w = np.abs(physics.mode_shape(mode, r, np.arctan2(y, x), 0.0 if phi_deg is None else float(phi_deg)))
+    table = np.linspace(0.0, 1.0, 513)
+    radial = np.interp(r, table, physics.radial_shape(mode, table))
+    phi = np.deg2rad(0.0 if phi_deg is None else float(phi_deg))
+    w = np.abs(radial * np.cos(int(m) * (np.arctan2(y, x) - phi)))
     c = spearmanr(w, d[yy, xx]).correlation
     return float(c) if np.isfinite(c) else -1.0
 
