@@ -167,6 +167,7 @@ def draw_plane(rig: dict, mode, truth: dict, rng: np.random.Generator, px_per_mm
     import cv2
     model, m, k, kind, params = mode
     radius_mm = float(rig["plate"]["radius_mm"])
+    truth["plate_radius_mm"] = radius_mm
     tags = rig["markers"]["tags"]
     size_mm = float(rig["markers"]["size_mm"])
     extent = max(abs(float(v)) for xy in tags.values() for v in xy) + size_mm / 2 + 25.0
@@ -273,6 +274,12 @@ def photograph(plane: np.ndarray, extent_mm: float, s: float, truth: dict, rng: 
     img = img + rng.normal(0, truth["noise"], img.shape).astype(np.float32)
     ctr = H_img_from_plate @ np.array([0, 0, 1.0])
     truth["plate_center_px"] = [float(ctr[0] / ctr[2]), float(ctr[1] / ctr[2])]
+    t_rim = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    radius_mm = truth["plate_radius_mm"]
+    rim = H_img_from_plate @ np.stack([radius_mm * np.cos(t_rim), radius_mm * np.sin(t_rim), np.ones(360)])
+    rim = rim[:2] / rim[2]
+    # The rim's image is an ellipse: its mean distance from the centre's image, for a check in px.
+    truth["plate_radius_px"] = float(np.hypot(rim[0] - truth["plate_center_px"][0], rim[1] - truth["plate_center_px"][1]).mean())
     return np.clip(img, 0, 255).astype(np.uint8)
 
 

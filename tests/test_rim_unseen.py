@@ -76,3 +76,33 @@ def test_symmetry_choice_needs_a_local_maximum():
     assert _symmetry_choice((-0.3, -0.3, -0.2, 0.1)) == 1
     assert _symmetry_choice((0.3, 0.3, -0.1, 0.2)) is None      # pose 0's centre no maximum
     assert _symmetry_choice((0.02, 0.02, 0.1, 0.1)) is None     # votes too small
+
+
+@pytest.mark.slow
+def test_a_sand_ring_inside_a_soft_edged_plate_is_not_the_plate(tmp_path):
+    """An independent render (benchmarks/alt_render.py --seed 11, rim-only photo 6: a clamped
+    membrane (2, 3) on brushed aluminium with a contact shadow right at its edge). The plate's
+    own edge is soft, so the search looks for a crisp step inside it; the outermost sand ring
+    (0.785 a) is one. A halo reaches a few % past the plate, so a crisp ring at 0.78 of it is
+    a nodal circle: the plate stays the outline (radius was 482 px for 614)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    import cv2
+
+    bench = Path(__file__).resolve().parents[1] / "benchmarks"
+    spec = importlib.util.spec_from_file_location("alt_render_t", bench / "alt_render.py")
+    alt = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = alt
+    spec.loader.exec_module(alt)
+    if not alt.REFERENCE.is_dir():
+        pytest.skip("reference values (../shared/reference) not available")
+    truth = alt.render_one((6, 12, tmp_path, False, (3000, 2000)))  # rim-only photos use seed + 1
+    assert truth["model"] == "clamped-membrane" and truth["circles"] == 3
+    grey = cv2.imread(str(tmp_path / "rim0006.jpg"), cv2.IMREAD_GRAYSCALE)
+    rect = rectify(grey, None, None)
+    assert rect and rect.method == "rim", rect.reason
+    assert np.hypot(*np.subtract(rect.plate_center_px, truth["plate_center_px"])) < 5.0  # no camera: ~3 px
+    # 1.1 % small (the bevel line drawn 1.2 mm inside the edge); the sand ring is 22 % small.
+    assert abs(rect.plate_radius_px / truth["plate_radius_px"] - 1.0) < 0.02

@@ -458,6 +458,8 @@ _MAX_SOFT = 0.35    # soft fraction of a border above which a shadow is looked f
 #: both bench rim groups read 0-0.08, median 0); a border that runs along a shadow over part of
 #: its length reads that part.
 _MAX_SOFT_OWN_EDGE = 0.15
+#: The plate found inside a soft halo on a crisp step alone is at least this share of the halo's size.
+_MIN_HALO_RATIO = 0.88
 #: Border fit of a sharp read inside a soft outline that is taken without running along the
 #: outline's crisp side (a clean region border of its own: rims fit 0.8-1.0, sand-broken ones less).
 _STRONG_SHARP_FIT = 0.8
@@ -747,9 +749,12 @@ def _inside_shadow(img, small, e, sx, seed, borders=()):
         # plate (dev2 rim0005 / rim0041 / rim0048: sharp reads 0.17-0.34 right to 1 px, the
         # narrow reads 0.58-0.72, soft 0.03-0.04; the halo's outline 14-48 px off). A penumbra
         # is soft; a blur that softens the plate's edge softens whatever lies inside it too.
+        # A halo reaches a few % past the plate (0.94-0.95 in those photos); a crisp ring much
+        # further in is a nodal circle of sand inside a plate whose own edge is soft (a contact
+        # shadow right at the edge: 0.78 in an independent render of a clamped membrane).
         b2 = _boundary(img, nb[0], np.random.default_rng(seed), reach=0.03, rule="outer", sx=sx)
-        if (b2 is not None and _same(b2[0], nb[0], 0.05) and b2[1] >= _MIN_BORDER_INLIERS and b2[0][3] < e[3]
-                and _soft_fraction(small, b2[0], sx) <= _MAX_SOFT_OWN_EDGE):
+        if (b2 is not None and _same(b2[0], nb[0], 0.05) and b2[1] >= _MIN_BORDER_INLIERS
+                and _MIN_HALO_RATIO * e[3] <= b2[0][3] < e[3] and _soft_fraction(small, b2[0], sx) <= _MAX_SOFT_OWN_EDGE):
             return soft, b2
     return soft, None
 
