@@ -7,6 +7,7 @@ atomically. OpenCV is imported only where a cv2 object is built.
 """
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from dataclasses import dataclass, field
@@ -61,6 +62,23 @@ class _Checker:
                 self.fail(name, "missing")
             return default
         return d[key]
+
+    def typos(self, d, known, prefix="", allowed=()):
+        """Refuse a key that is a near-miss of a known field the object lacks ("marker", "radius_nm").
+
+        Such a typo would otherwise be ignored silently (a rig whose "marker" block is
+        dropped falls back to the rim and can give a wrong mode with exit 0). Other
+        unknown keys stay allowed: files may carry more fields (formats.md).
+        """
+        if not isinstance(d, dict):
+            return
+        missing = [k for k in known if k not in d]
+        for key in d:
+            if key in known or key in allowed or not isinstance(key, str):
+                continue
+            near = difflib.get_close_matches(key, missing, n=1, cutoff=0.75)
+            if near:
+                self.fail(prefix + key, f"unknown field; did you mean '{near[0]}'?")
 
     def number(self, v, name, *, positive=False, nonneg=False, lo=None, hi=None):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -169,7 +187,11 @@ class Board:
                 "dictionary": self.dictionary, "legacy_pattern": self.legacy_pattern}
 
 
+_BOARD_KEYS = ("type", "squares_x", "squares_y", "square_mm", "marker_mm", "dictionary", "legacy_pattern")
+
+
 def _board_from_dict(d: dict, ck: _Checker, prefix: str = "") -> Board:
+    ck.typos(d, _BOARD_KEYS + (("origin_mm",) if prefix else ()), prefix)
     typ = ck.get(d, "type", prefix + "type", required=False, default="charuco")
     if typ != "charuco":
         ck.fail(prefix + "type", f"only 'charuco' boards are supported (got {typ!r})")
@@ -270,7 +292,9 @@ def load_rig(source) -> Rig:
         return source
     d, path = _read_json(source, "rig")
     ck = _Checker(path)
+    ck.typos(d, ("plate", "markers", "board"))
     p = ck.get(d, "plate", "plate")
+    ck.typos(p, ("shape", "radius_mm", "center_mm", "width_mm", "height_mm"), "plate.")
     shape = ck.get(p, "shape", "plate.shape", required=False, default="circle")
     center = ck.point(ck.get(p, "center_mm", "plate.center_mm", required=False, default=[0.0, 0.0]),
                       "plate.center_mm")
@@ -287,6 +311,7 @@ def load_rig(source) -> Rig:
     markers = None
     if "markers" in d:
         mk = d["markers"]
+        ck.typos(mk, ("dictionary", "size_mm", "height_mm", "tags"), "markers.")
         dic = ck.dictionary(ck.get(mk, "dictionary", "markers.dictionary"), "markers.dictionary")
         size = ck.number(ck.get(mk, "size_mm", "markers.size_mm"), "markers.size_mm", positive=True)
         height = ck.number(ck.get(mk, "height_mm", "markers.height_mm", required=False, default=0.0),
@@ -384,10 +409,15 @@ class Camera:
 
 
 _CAMERA_KEYS = ("image_size", "camera_matrix", "dist_coeffs", "rms_px")
+# Written by `chladni calibrate` (docs/calibration.md): known, so never taken for a typo.
+_CAMERA_EXTRAS = ("model", "cv_rms_px", "cv_method", "model_selection_cv_rms_px", "std", "views_used",
+                  "views_rejected", "corners_used", "corners_rejected", "opencv_plain_rms_px", "coverage",
+                  "warnings", "per_view", "board", "date", "tool", "synthetic")
 
 
 def _camera_from_dict(d: dict, path) -> Camera:
     ck = _Checker(path)
+    ck.typos(d, _CAMERA_KEYS, allowed=_CAMERA_EXTRAS)
     size = ck.get(d, "image_size", "image_size")
     if not isinstance(size, (list, tuple)) or len(size) != 2:
         ck.fail("image_size", "must be [width, height]")

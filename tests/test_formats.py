@@ -122,3 +122,40 @@ def test_camera_invalid(tmp_path, mutate, field):
     with pytest.raises(FormatError) as exc:
         formats.load_camera(p)
     assert field in str(exc.value) and str(p) in str(exc.value)
+
+
+def _renamed(d: dict, old: str, new: str) -> dict:
+    return {new if k == old else k: v for k, v in d.items()}
+
+
+@pytest.mark.parametrize("kind, mutate, field, hint", [
+    # "marker" instead of "markers": silently a rim-only rig before (a wrong mode, exit 0).
+    ("rig", lambda d: _renamed(d, "markers", "marker"), "'marker'", "'markers'"),
+    ("rig", lambda d: {**d, "plate": _renamed(d["plate"], "radius_mm", "radius_nm")}, "plate.radius_nm", "'radius_mm'"),
+    ("rig", lambda d: {**d, "markers": _renamed(d["markers"], "height_mm", "heigth_mm")}, "markers.heigth_mm",
+     "'height_mm'"),
+    ("rig", lambda d: {**d, "board": _renamed({**BOARD, "origin_mm": [0, 0]}, "origin_mm", "orgin_mm")},
+     "board.orgin_mm", "'origin_mm'"),
+    ("camera", lambda d: _renamed(d, "dist_coeffs", "dist_coeff"), "'dist_coeff'", "'dist_coeffs'"),
+    ("board", lambda d: _renamed(d, "legacy_pattern", "legacy_patern"), "'legacy_patern'", "'legacy_pattern'"),
+])
+def test_misspelt_field_is_named_with_the_right_name(tmp_path, kind, mutate, field, hint):
+    base, load = {"rig": (RIG, formats.load_rig), "camera": (CAMERA, formats.load_camera),
+                  "board": (BOARD, formats.load_board)}[kind]
+    p = tmp_path / f"typo.{kind}.json"
+    p.write_text(json.dumps(mutate(json.loads(json.dumps(base)))))
+    with pytest.raises(FormatError) as exc:
+        load(p)
+    msg = str(exc.value)
+    assert msg.startswith(str(p)) and field in msg and hint in msg and "\n" not in msg
+
+
+def test_extra_fields_are_still_allowed():
+    # Files may carry more fields (formats.md): only near-misses of a missing known field are refused.
+    rig = formats.load_rig({**RIG, "notes": "lab 2", "plate": {**RIG["plate"], "material": "steel"}})
+    assert rig.plate.radius_mm == 150.0
+    cam = formats.load_camera({**CAMERA, "cv_rms_px": 0.22, "opencv_plain_rms_px": 0.3, "std": {}, "lens": "35mm"})
+    assert cam.extra["cv_rms_px"] == 0.22 and cam.extra["lens"] == "35mm"
+    # calibrate's extras are never taken for typos, even without the field they resemble
+    cam = formats.load_camera({k: v for k, v in CAMERA.items() if k != "rms_px"} | {"cv_rms_px": 0.2})
+    assert cam.rms_px is None
