@@ -181,3 +181,29 @@ def test_batch_command_end_to_end(monkeypatch, tmp_path, capsys):
 def test_input_error_names_the_file():
     e = InputError("is a directory, not a photo", "/x/y.jpg")
     assert str(e) == "/x/y.jpg: is a directory, not a photo"
+
+
+def test_batch_of_a_mistyped_folder_exits_2_naming_it(tmp_path, capsys):
+    # Before, "photos-typo/" became a batch of one unreadable photo: exit 1 and a CSV written.
+    out = tmp_path / "r.csv"
+    assert cli.main(["batch", str(tmp_path / "photos-typo"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "photos-typo" in err and "no such folder" in err
+    assert not out.exists() and not out.with_suffix(".jsonl").exists()
+    # ... also beside real photos, when the missing name cannot be a photo
+    import cv2
+
+    p = tmp_path / "a.png"
+    cv2.imwrite(str(p), np.zeros((16, 16), np.uint8))
+    assert cli.main(["batch", str(p), str(tmp_path / "more"), "--out", str(out)]) == 2
+    assert "more: no such folder" in capsys.readouterr().err and not out.exists()
+
+
+def test_analyse_refuses_an_overlay_it_cannot_encode_before_the_work(monkeypatch, photo, tmp_path, capsys):
+    called = []
+    use(monkeypatch, lambda p, rig=None, camera=None: called.append(p) or ok_result())
+    out = tmp_path / "o.pngx"
+    assert cli.main(["analyse", str(photo), "--overlay", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "o.pngx" in err and "--overlay must end in" in err and err.count("\n") == 0
+    assert not called and not out.exists()

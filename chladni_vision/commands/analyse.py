@@ -19,6 +19,10 @@ exit codes: 0 a mode was identified; 3 the photo was read but no mode was
 identified (the JSON is still printed, its "status" says why); 2 usage error,
 unreadable photo or invalid rig/camera file (one line on stderr)."""
 
+# Formats the overlay writer (cv2.imwrite) can encode; checked before the analysis, so a
+# typo in the extension is a usage error up front and not a warning after the work.
+OVERLAY_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
+
 # Statuses that mean the input itself is bad (exit 2), not "read, but no mode" (exit 3).
 _INPUT_STATUSES = ("unreadable", "too_large", "too_small", "invalid_input", "invalid_file")
 
@@ -56,6 +60,9 @@ def run(args) -> int:
         inputs = [x for x in (args.photo, args.rig, args.camera) if x]
         if any(_same_path(args.overlay, i) for i in inputs):
             raise InputError("--overlay would overwrite an input file; choose another path", args.overlay)
+        if Path(args.overlay).suffix.lower() not in OVERLAY_EXTENSIONS:
+            raise InputError(f"--overlay must end in {', '.join(OVERLAY_EXTENSIONS)} (the picture's format)",
+                             args.overlay)
     try:
         # Validate the given files first, so their faults are named before any photo work; pass
         # the paths on, so later faults (a camera for another image size) name the file too.
@@ -75,6 +82,7 @@ def run(args) -> int:
     if not result.file or os.path.isabs(result.file) or result.file == str(photo):
         result.file = photo.name
     if overlay_error:
+        overlay_error = " ".join(str(overlay_error).split())  # one line, even for OpenCV's messages
         print(f"chladni analyse: warning: {args.overlay}: {overlay_error}", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_dict(), default=repr))

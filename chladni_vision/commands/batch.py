@@ -54,7 +54,15 @@ def _positive_int(s: str) -> int:
 
 def run(args) -> int:
     from ..batch import run_batch
+    from ..io import PHOTO_EXTENSIONS
 
+    # A mistyped folder is a usage error (exit 2), not a batch of one unreadable "photo" (exit 1).
+    missing = [s for s in args.source if not os.path.exists(s)]
+    if len(missing) == len(args.source):
+        raise InputError("no such folder or photo", missing[0])
+    for s in missing:
+        if os.path.splitext(s)[1].lower() not in PHOTO_EXTENSIONS:
+            raise InputError("no such folder (nor a photo file)", s)
     if len(args.source) == 1 and os.path.isdir(args.source[0]):
         source = args.source[0]
     else:
