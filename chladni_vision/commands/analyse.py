@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from . import check_output
 from ..errors import EXIT_NO_MODE, EXIT_OK, EXIT_USAGE, ChladniError, InputError
 
 EPILOG = """\
@@ -63,6 +64,7 @@ def run(args) -> int:
         if Path(args.overlay).suffix.lower() not in OVERLAY_EXTENSIONS:
             raise InputError(f"--overlay must end in {', '.join(OVERLAY_EXTENSIONS)} (the picture's format)",
                              args.overlay)
+        check_output(args.overlay, "--overlay")
     try:
         # Validate the given files first, so their faults are named before any photo work; pass
         # the paths on, so later faults (a camera for another image size) name the file too.

@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+from . import check_output
 from ..errors import InputError
 
 EPILOG = """\
@@ -70,6 +71,9 @@ def run(args) -> int:
             if os.path.isdir(s):
                 raise InputError("give one folder, or photo files only (not both)", s)
         source = args.source
+    for flag, path in (("--out", args.out), ("--jsonl", args.jsonl), ("--report", args.report)):
+        check_output(path, flag)
+    check_output(args.overlays, "--overlays", folder=True)
     summary = run_batch(source, args.out, rig=args.rig, camera=args.camera, jsonl=args.jsonl,
                         overlays=args.overlays, report=args.report, workers=args.workers,
                         progress=False if args.quiet else None)

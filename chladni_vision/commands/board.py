@@ -60,6 +60,10 @@ def run(args) -> int:
         board = load_board(b)
     except InputError as exc:  # name the option, not a file
         raise InputError(f"invalid board: {exc.fault}", field=exc.field) from None
+    from . import check_output
+
+    check_output(args.out, "--out")
+    check_output(args.board_json, "--board-json")
     n_markers = (board.squares_x * board.squares_y) // 2
     from ..formats import aruco_dictionary
 

@@ -53,6 +53,11 @@ def run(args) -> int:
     for o in filter(None, (args.out, args.opencv_yaml)):
         if Path(o).resolve() in inputs:
             raise InputError("output would overwrite an input", o)
+    from . import check_output
+
+    check_output(args.out, "--out")
+    check_output(args.opencv_yaml, "--opencv-yaml")
+    check_output(args.plots, "--plots", folder=True)
     if args.min_corners < 4:
         raise InputError(f"--min-corners must be at least 4, got {args.min_corners}", field="--min-corners")
 

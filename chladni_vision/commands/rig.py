@@ -51,6 +51,10 @@ def run(args) -> int:
                          field="--dictionary")
     if args.dpi < 72 or args.dpi > 2400:
         raise InputError(f"--dpi must lie in 72..2400, got {args.dpi}", field="--dpi")
+    from . import check_output
+
+    check_output(args.out, "--out")
+    check_output(args.rig_json, "--rig-json")
     rig = rig_layout(args.radius_mm, n_tags=args.tags, tag_mm=args.tag_mm, gap_mm=args.gap_mm,
                      dictionary=args.dictionary, first_id=args.first_id, height_mm=args.height_mm)
     info = write_rig_sheet(rig, args.out, sheet=args.sheet, sheet_mm=args.sheet_mm, dpi=args.dpi,

@@ -64,6 +64,9 @@ def register(sub, common) -> None:
 
 
 def _check(args) -> None:
+    from . import check_output
+
+    check_output(args.out, "--out", folder=True)  # before a folder's photos are analysed
     if args.model not in CIRCULAR:
         raise InputError(f"--model: unknown or non-circular model '{args.model}' "
                          f"(expected one of {', '.join(CIRCULAR)})")

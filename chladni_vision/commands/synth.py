@@ -68,6 +68,9 @@ def run(args) -> int:
 
     if args.recipe:
         from ..synthetic.dataset import render_dataset
+        from . import check_output
+
+        check_output(args.out, "--out", folder=True)
 
         n = [0]
 
@@ -121,6 +124,9 @@ def run(args) -> int:
             raise ValueError("m, n: the rectangular membrane's p and q start at 1")
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    from . import check_output
+
+    check_output(args.out, "--out", folder=True)
     stem = args.stem or f"{args.model}_m{args.m}_n{args.n}_s{args.seed}"
     r = render(scene, args.seed)
     paths = write(r, args.out, stem, args.format)

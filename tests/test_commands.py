@@ -1,0 +1,99 @@
+"""Outputs that cannot be written are refused before the work, in one line with exit 2."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from chladni_vision import cli
+from chladni_vision.commands import analyse as analyse_cmd
+from chladni_vision.commands import check_output
+from chladni_vision.commands import modes as modes_cmd
+from chladni_vision.errors import InputError
+
+from test_cli import ok_result
+
+
+@pytest.fixture
+def a_file(tmp_path):
+    f = tmp_path / "board.json"
+    f.write_text("{}")
+    return f
+
+
+def test_check_output_accepts_missing_folders_and_refuses_a_path_under_a_file(tmp_path, a_file):
+    check_output(tmp_path / "new" / "deeper" / "out.csv", "--out")  # the writers make the folders
+    check_output(tmp_path / "new-folder", "--plots", folder=True)
+    check_output(None, "--report")
+    with pytest.raises(InputError, match="cannot make a folder under the file") as exc:
+        check_output(a_file / "sub" / "out.csv", "--out")
+    assert str(exc.value).startswith(str(a_file / "sub" / "out.csv"))
+    with pytest.raises(InputError, match="--plots must be a folder"):
+        check_output(a_file, "--plots", folder=True)
+    with pytest.raises(InputError, match="--out is a folder"):
+        check_output(tmp_path, "--out")
+
+
+@pytest.mark.skipif(os.geteuid() == 0 if hasattr(os, "geteuid") else True, reason="root may write anywhere")
+def test_check_output_refuses_a_read_only_folder(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        with pytest.raises(InputError, match="not writable"):
+            check_output(ro / "out.csv", "--out")
+    finally:
+        ro.chmod(0o755)
+
+
+def test_analyse_refuses_an_overlay_under_a_file_before_the_work(monkeypatch, tmp_path, a_file, capsys):
+    import cv2
+
+    photo = tmp_path / "p.png"
+    cv2.imwrite(str(photo), np.zeros((16, 16), np.uint8))
+    called = []
+    monkeypatch.setattr(analyse_cmd, "_analyse", lambda p, rig=None, camera=None: called.append(p) or ok_result())
+    # before: the analysis ran, then a warning "overlay not written (FileExistsError ...)" and exit 0
+    assert cli.main(["analyse", str(photo), "--overlay", str(a_file / "o.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--overlay" in err and str(a_file) in err and not called
+
+
+def test_batch_refuses_a_report_under_a_file_before_the_work(monkeypatch, tmp_path, a_file, capsys):
+    import cv2
+
+    from chladni_vision import batch
+
+    from test_batch import fake_analyse
+
+    monkeypatch.setattr(batch, "_default_analyse", fake_analyse)
+    d = tmp_path / "photos"
+    d.mkdir()
+    cv2.imwrite(str(d / "p.png"), np.zeros((16, 16), np.uint8))
+    out = tmp_path / "r.csv"
+    # before: every photo was analysed, then exit 70 "internal error (FileExistsError ...)"
+    code = cli.main(["batch", str(d), "--out", str(out), "--workers", "1", "--report", str(a_file / "r.html")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--report" in err and err.count("\n") == 0 and not out.exists()
+
+
+def test_board_and_calibrate_refuse_an_out_under_a_file(tmp_path, a_file, capsys):
+    assert cli.main(["board", "--out", str(a_file / "b.pdf")]) == 2  # was exit 70
+    assert "--out: cannot make a folder" in capsys.readouterr().err
+    assert not (a_file.parent / "b.json").exists()
+    shot = tmp_path / "shot.png"
+    shot.write_bytes(b"")
+    assert cli.main(["calibrate", str(shot), "--board", "calibration/board.json",
+                     "--out", str(tmp_path / "c.json"), "--plots", str(a_file)]) == 2
+    assert "--plots must be a folder" in capsys.readouterr().err
+
+
+def test_a_file_system_error_is_exit_2_in_one_line_not_an_internal_error(monkeypatch, capsys):
+    def full_disk(args):
+        raise OSError(28, "No space left on device", "modes.csv")
+
+    monkeypatch.setattr(modes_cmd, "run", full_disk)
+    assert cli.main(["modes", "--model", "clamped-membrane"]) == 2  # was 70, "please report it"
+    err = capsys.readouterr().err.strip()
+    assert err == "chladni modes: error: modes.csv: No space left on device"
