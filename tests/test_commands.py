@@ -97,3 +97,25 @@ def test_a_file_system_error_is_exit_2_in_one_line_not_an_internal_error(monkeyp
     assert cli.main(["modes", "--model", "clamped-membrane"]) == 2  # was 70, "please report it"
     err = capsys.readouterr().err.strip()
     assert err == "chladni modes: error: modes.csv: No space left on device"
+
+
+def test_synth_board_views_give_a_camera_free_calibration_session(tmp_path, capsys):
+    import cv2
+
+    from chladni_vision import formats
+    from chladni_vision.calibration import detect_charuco
+
+    out = tmp_path / "shots"
+    assert cli.main(["synth", "--board", "calibration/board.json", "--views", "3", "--size", "800x600",
+                     "--seed", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.split()
+    views = sorted(out.glob("view*.png"))
+    assert [str(v) for v in views] + [str(out / "true.camera.json")] == printed and len(views) == 3
+    cam = formats.load_camera(out / "true.camera.json")
+    assert cam.image_size == (800, 600)
+    board = formats.load_board("calibration/board.json")
+    for v in views:
+        im = cv2.imread(str(v), cv2.IMREAD_GRAYSCALE)
+        assert im.shape == (600, 800) and len(detect_charuco(im, board)) >= 8  # the board is seen in every view
+    assert cli.main(["synth", "--board", "calibration/board.json", "--views", "1", "--out", str(out)]) == 2
+    assert "--views" in capsys.readouterr().err

@@ -18,10 +18,13 @@ EPILOG = """examples:
   chladni synth --model free-plate --m 4 --n 1 --tilt-deg 40 --format dng --out DIR
   chladni synth --model clamped-plate --m 3 --n 2 --vary --seed 7 --out DIR
   chladni synth --recipe synthetic/quick.toml --out DIR
+  chladni synth --board board.json --views 12 --size 3000x2000 --out shots   # to try `chladni calibrate`
 
 Each photo comes with STEM.rig.json, STEM.camera.json and STEM.truth.json (every scene
 parameter, the mode, nodal counts and radii, diameter angles, the plate centre and radius in
-pixels, tag corners). A recipe also writes index.csv. Same seed, same bytes.
+pixels, tag corners). A recipe also writes index.csv. With --board: VIEW00.png ... of the
+board tilted 10-50 degrees all over the frame, and true.camera.json, the camera they were
+rendered through (compare it with what `chladni calibrate` finds). Same seed, same bytes.
 """
 
 
@@ -37,12 +40,16 @@ def _size(text: str):
 
 def register(sub, common):
     p = sub.add_parser(NAME, parents=[common], help="render synthetic photos with ground truth",
-                       description=__doc__.split(":", 1)[1].strip() if ":" in __doc__ else __doc__,
+                       description="Render synthetic photos of sand on plates, with rig, camera and truth "
+                                   "files; or views of a calibration board.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--recipe", metavar="TOML", help="render a dataset from a recipe (synthetic/*.toml)")
     p.add_argument("--limit", type=int, metavar="N", help="recipe: only the first N cases")
     p.add_argument("--workers", type=int, default=1, metavar="N", help="recipe: parallel renders (default 1)")
+    b = p.add_argument_group("calibration views")
+    b.add_argument("--board", metavar="BOARD", help="render views of this board file (see `chladni board`)")
+    b.add_argument("--views", type=int, default=12, metavar="N", help="number of board views (default 12)")
     g = p.add_argument_group("one photo")
     g.add_argument("--model", choices=MODELS, default="clamped-membrane")
     g.add_argument("--m", type=int, default=2, help="nodal diameters (rectangular: p)")
@@ -66,6 +73,8 @@ def register(sub, common):
 def run(args) -> int:
     from pathlib import Path
 
+    if args.board:
+        return _board_views(args)
     if args.recipe:
         from ..synthetic.dataset import render_dataset
         from . import check_output
@@ -138,3 +147,34 @@ def run(args) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(run(argparse.Namespace()))
+
+
+def _board_views(args) -> int:
+    """Views of a ChArUco board through a known camera: a camera-free way to try `chladni calibrate`."""
+    from pathlib import Path
+
+    from . import check_output
+    from ..formats import load_board, save_camera
+
+    if not 3 <= args.views <= 100:
+        raise InputError(f"--views must lie in 3..100, got {args.views}", field="--views")
+    board = load_board(args.board)
+    out = Path(args.out)
+    check_output(out, "--out", folder=True)
+    import cv2
+
+    from .._atomic import atomic_path
+    from ..synthetic import default_camera
+    from ..synthetic.boards import render_board_views
+
+    views = render_board_views(board, default_camera(args.size), n_views=args.views, seed=args.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    for i, im in enumerate(views.images):
+        path = out / f"view{i:02d}.png"
+        with atomic_path(path) as tmp:
+            if not cv2.imwrite(str(tmp), im):
+                raise OSError(f"cannot write {path}")
+        print(path)
+    save_camera(views.camera, out / "true.camera.json")
+    print(out / "true.camera.json")
+    return 0
