@@ -119,3 +119,11 @@ def test_synth_board_views_give_a_camera_free_calibration_session(tmp_path, caps
         assert im.shape == (600, 800) and len(detect_charuco(im, board)) >= 8  # the board is seen in every view
     assert cli.main(["synth", "--board", "calibration/board.json", "--views", "1", "--out", str(out)]) == 2
     assert "--views" in capsys.readouterr().err
+
+
+def test_sweep_of_a_folder_without_photos_is_exit_2_like_batch(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("172 Hz")
+    # before: exit 3 "no fit" and six "no fit" lines, as if photos had been analysed
+    assert cli.main(["sweep", str(tmp_path), "--model", "clamped-membrane", "--radius-mm", "150"]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.strip() == f"chladni sweep: error: {tmp_path}: no photos found in this folder"

@@ -28,7 +28,8 @@ for the diameter angles). Drive frequencies, first found wins: a sidecar CSV `fi
 name (`plate_172.3Hz.jpg`, `172.3 Hz.png`, `f=172.3.jpg`), the EXIF ImageDescription or
 UserComment ("172.3 Hz", "f=172.3" or a bare number).
 
-Exit status: 0 a fit; 3 no photo could be used (the JSON is still printed); 2 bad input."""
+Exit status: 0 a fit; 3 no photo could be used (the JSON is still printed); 2 bad input
+(a folder without photos, an unknown model, a file that is not batch results)."""
 
 EPILOG = """\
 examples:
@@ -93,6 +94,10 @@ def run(args) -> int:
     src = Path(args.input)
     sidecar = sw.read_sidecar(args.frequencies) if args.frequencies else None
     if src.is_dir():
+        from ..batch import find_photos
+
+        if not find_photos(src):  # as `chladni batch`: nothing to measure is a usage error, not "no fit"
+            raise InputError("no photos found in this folder", src)
         obs, skipped = sw.observations_from_folder(src, rig=args.rig, camera=args.camera, sidecar=sidecar)
     elif src.is_file():
         obs, skipped = sw.observations_from_results(src, sidecar=sidecar)
