@@ -127,3 +127,28 @@ def test_sweep_of_a_folder_without_photos_is_exit_2_like_batch(tmp_path, capsys)
     assert cli.main(["sweep", str(tmp_path), "--model", "clamped-membrane", "--radius-mm", "150"]) == 2
     cap = capsys.readouterr()
     assert cap.out == "" and cap.err.strip() == f"chladni sweep: error: {tmp_path}: no photos found in this folder"
+
+
+def test_analyse_says_when_the_rigs_markers_were_not_used(monkeypatch, tmp_path, capsys):
+    import cv2
+
+    photo = tmp_path / "p.png"
+    cv2.imwrite(str(photo), np.zeros((16, 16), np.uint8))
+    rig = tmp_path / "printed.rig.json"
+    rig.write_text('{"plate": {"radius_mm": 150}, "markers": {"dictionary": "DICT_APRILTAG_36h11", '
+                   '"size_mm": 30, "tags": {"0": [-177, -177], "1": [177, -177]}}}')
+    why = "found tags [3, 11] but the rig needs at least 2 of [0, 1]"
+    fell_back = ok_result(rectification={"method": "rim", "markers_used": 0, "residual_mm": 1.3},
+                          details={"rectify": {"markers_failed": why}})
+    monkeypatch.setattr(analyse_cmd, "_analyse", lambda p, rig=None, camera=None: fell_back)
+    # before: a wrong rig file fell back to the rim in silence (exit 0, a doubtful answer)
+    assert cli.main(["analyse", str(photo), "--rig", str(rig)]) == 0
+    cap = capsys.readouterr()
+    assert f"markers:         not used: {why}" in cap.out
+    warning = cap.err.strip()
+    assert warning.count("\n") == 0 and str(rig) in warning and why in warning and "right rig file" in warning
+    used = ok_result(details={"rectify": {}})
+    monkeypatch.setattr(analyse_cmd, "_analyse", lambda p, rig=None, camera=None: used)
+    assert cli.main(["analyse", str(photo), "--rig", str(rig)]) == 0
+    cap = capsys.readouterr()
+    assert "markers:" not in cap.out and cap.err == ""

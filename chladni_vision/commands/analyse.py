@@ -86,6 +86,10 @@ def run(args) -> int:
     if overlay_error:
         overlay_error = " ".join(str(overlay_error).split())  # one line, even for OpenCV's messages
         print(f"chladni analyse: warning: {args.overlay}: {overlay_error}", file=sys.stderr)
+    failed = markers_failed(result.to_dict())
+    if failed and not args.quiet:  # a wrong rig file must not pass unnoticed behind the rim fallback
+        print(f"chladni analyse: warning: {args.rig or photo}: the rig's markers were not used ({failed}); "
+              "the plate rim was used instead: is it the right rig file?", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_dict(), default=repr))
     else:
@@ -104,6 +108,14 @@ def _name_the_file(exc: ChladniError, photo) -> None:
     if exc.path is None:
         exc.path = str(photo)
         exc.args = (exc._line(),)
+
+
+def markers_failed(r: dict) -> str | None:
+    """Why a rig's markers were given but not used (the analysis fell back to the rim), or None."""
+    if (r.get("rectification") or {}).get("method") == "markers":
+        return None
+    why = ((r.get("details") or {}).get("rectify") or {}).get("markers_failed")
+    return str(why) if why else None
 
 
 def _nums(xs, spec="{:.4f}") -> str:
@@ -141,6 +153,9 @@ def summary_text(result) -> str:
                 f"residual {rect['residual_mm']:.2f} mm" if rect.get("residual_mm") is not None else None]
         bits = [b for b in bits if b]
         row("rectification", f"{rect.get('method') or '?'}" + (f" ({', '.join(bits)})" if bits else ""))
+    failed = markers_failed(r)
+    if failed:
+        row("markers", f"not used: {failed}")
     plate = r.get("plate") or {}
     if plate.get("center_px") and plate.get("radius_px") is not None:
         cx, cy = plate["center_px"]
