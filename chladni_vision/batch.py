@@ -334,6 +334,18 @@ def mode_label(row: dict) -> str:
     return f"{row.get('model') or '?'} ({row['m']},{row['n']})"
 
 
+def markers_not_used(row: dict) -> str | None:
+    """Why a rig's markers were given but not used (the analysis fell back to the rim), or None.
+
+    A wrong rig file (other tag ids) gives rim-only answers, often doubtful, without any
+    error: the summaries say so.
+    """
+    if (row.get("rectification") or {}).get("method") == "markers":
+        return None
+    why = ((row.get("details") or {}).get("rectify") or {}).get("markers_failed")
+    return str(why) if why else None
+
+
 @dataclass
 class BatchSummary:
     """Outcome of ``run_batch``: the rows (in file order) and counts."""
@@ -376,7 +388,10 @@ class BatchSummary:
                 "resumed": self.resumed, "seconds": round(self.seconds, 3), "csv": str(self.out_csv),
                 "jsonl": str(self.out_jsonl), "report": None if self.report is None else str(self.report),
                 "counts_by_mode": self.counts_by_mode, "failures_by_reason": self.failures_by_reason,
-                "interrupted": self.interrupted}
+                "interrupted": self.interrupted, "markers_not_used": len(self._markers_not_used())}
+
+    def _markers_not_used(self) -> list[dict]:
+        return [r for r in self.rows if markers_not_used(r)]
 
     def table(self) -> str:
         """A plain-text summary: totals, counts per mode, failures by reason."""
@@ -390,6 +405,10 @@ class BatchSummary:
         if self.failures_by_reason:
             lines += ["", f"{'no result (status)':<{width}}  count"]
             lines += [f"{k:<{width}}  {v:>5}" for k, v in self.failures_by_reason.items()]
+        unused = self._markers_not_used()
+        if unused:
+            lines += ["", f"{len(unused)} of {len(self.rows)} photos: the rig's markers were not used, the rim "
+                          f"was (e.g. {unused[0]['file']}: {markers_not_used(unused[0])}): the right rig file?"]
         if self.interrupted:
             lines += ["", "interrupted: run the same command again to finish"]
         return "\n".join(lines)

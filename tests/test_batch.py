@@ -451,3 +451,20 @@ def test_ctrl_c_inside_a_commit_is_held_until_the_row_is_complete():
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+def test_summary_says_when_the_rigs_markers_were_not_used(tmp_path):
+    from chladni_vision.batch import BatchSummary
+
+    why = "found tags [3, 11] but the rig needs at least 2 of [0, 1]"
+    rows = [{"file": "a.jpg", "status": "ok", "m": 2, "n": 3, "model": "clamped-membrane",
+             "rectification": {"method": "markers"}, "details": {"rectify": {}}},
+            {"file": "b.jpg", "status": "ok", "m": 0, "n": 2, "model": "free-membrane",
+             "rectification": {"method": "rim"}, "details": {"rectify": {"markers_failed": why}}},
+            {"file": "c.jpg", "status": "unreadable", "rectification": None}]
+    s = BatchSummary(rows, tmp_path / "r.csv", tmp_path / "r.jsonl")
+    assert f"1 of 3 photos: the rig's markers were not used, the rim was (e.g. b.jpg: {why})" in s.table()
+    assert s.to_dict()["markers_not_used"] == 1
+    rows[1]["details"] = {"rectify": {}}  # a rig with only a plate: the rim is the plan, nothing to say
+    s = BatchSummary(rows, tmp_path / "r.csv", tmp_path / "r.jsonl")
+    assert "markers were not used" not in s.table() and s.to_dict()["markers_not_used"] == 0

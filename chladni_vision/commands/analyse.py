@@ -112,10 +112,9 @@ def _name_the_file(exc: ChladniError, photo) -> None:
 
 def markers_failed(r: dict) -> str | None:
     """Why a rig's markers were given but not used (the analysis fell back to the rim), or None."""
-    if (r.get("rectification") or {}).get("method") == "markers":
-        return None
-    why = ((r.get("details") or {}).get("rectify") or {}).get("markers_failed")
-    return str(why) if why else None
+    from ..batch import markers_not_used
+
+    return markers_not_used(r)
 
 
 def _nums(xs, spec="{:.4f}") -> str:
