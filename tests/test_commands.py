@@ -152,3 +152,32 @@ def test_analyse_says_when_the_rigs_markers_were_not_used(monkeypatch, tmp_path,
     assert cli.main(["analyse", str(photo), "--rig", str(rig)]) == 0
     cap = capsys.readouterr()
     assert "markers:" not in cap.out and cap.err == ""
+
+
+def test_analyse_uses_the_rig_and_camera_beside_the_photo_as_batch_does(monkeypatch, tmp_path, capsys):
+    import cv2
+
+    from test_formats import CAMERA, RIG
+    import json
+
+    photo = tmp_path / "clean.png"
+    cv2.imwrite(str(photo), np.zeros((16, 16), np.uint8))
+    (tmp_path / "clean.rig.json").write_text(json.dumps(RIG))
+    (tmp_path / "camera.json").write_text(json.dumps(CAMERA))
+    seen = []
+    monkeypatch.setattr(analyse_cmd, "_analyse",
+                        lambda p, rig=None, camera=None: seen.append((rig, camera)) or ok_result())
+    # before: `chladni analyse samples/clean.jpg` ignored samples/clean.rig.json (rim only, a wrong mode)
+    # while `chladni batch samples/` used it
+    assert cli.main(["analyse", str(photo)]) == 0
+    assert [tuple(map(str, s)) for s in seen] == [(str(tmp_path / "clean.rig.json"), str(tmp_path / "camera.json"))]
+    out = capsys.readouterr().out
+    assert f"files:           rig {tmp_path / 'clean.rig.json'}, camera {tmp_path / 'camera.json'}" in out
+    seen.clear()
+    given = tmp_path / "other.rig.json"
+    given.write_text(json.dumps(RIG))
+    assert cli.main(["analyse", str(photo), "--rig", str(given)]) == 0  # a given file wins
+    assert str(seen[0][0]) == str(given) and "files:           camera" in capsys.readouterr().out
+    (tmp_path / "clean.rig.json").write_text('{"plate": {"radius_mm": -1}}')  # a bad one found is named
+    assert cli.main(["analyse", str(photo), "--overlay", str(tmp_path / "o.png")]) == 2
+    assert "clean.rig.json: field 'plate.radius_mm'" in capsys.readouterr().err

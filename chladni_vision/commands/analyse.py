@@ -56,9 +56,15 @@ def run(args) -> int:
     from ..formats import load_camera, load_rig
     from ..result import Result
 
+    from ..batch import sidecars_for
+
     photo = Path(args.photo)
+    # The same lookup as `chladni batch` (NAME.rig.json beside the photo, else the folder's
+    # rig.json; the same for the camera), so one photo gets one answer from both commands.
+    rig, camera = sidecars_for(photo, args.rig, args.camera) if photo.is_file() else (args.rig, args.camera)
+    found = [(k, f) for k, f, given in (("rig", rig, args.rig), ("camera", camera, args.camera)) if f and not given]
     if args.overlay:
-        inputs = [x for x in (args.photo, args.rig, args.camera) if x]
+        inputs = [x for x in (args.photo, rig, camera) if x]
         if any(_same_path(args.overlay, i) for i in inputs):
             raise InputError("--overlay would overwrite an input file; choose another path", args.overlay)
         if Path(args.overlay).suffix.lower() not in OVERLAY_EXTENSIONS:
@@ -68,13 +74,14 @@ def run(args) -> int:
     try:
         # Validate the given files first, so their faults are named before any photo work; pass
         # the paths on, so later faults (a camera for another image size) name the file too.
-        if args.rig:
-            load_rig(args.rig)
-        if args.camera:
-            load_camera(args.camera)
+        if rig:
+            load_rig(rig)
+        if camera:
+            load_camera(camera)
         from ..batch import analyse_photo
 
-        result, overlay_error = analyse_photo(str(photo), args.rig, args.camera, overlay=args.overlay,
+        result, overlay_error = analyse_photo(str(photo), rig and str(rig), camera and str(camera),
+                                              overlay=args.overlay,
                                               analyse_fn=_analyse)
     except ChladniError as exc:
         _name_the_file(exc, photo)
@@ -88,12 +95,14 @@ def run(args) -> int:
         print(f"chladni analyse: warning: {args.overlay}: {overlay_error}", file=sys.stderr)
     failed = markers_failed(result.to_dict())
     if failed and not args.quiet:  # a wrong rig file must not pass unnoticed behind the rim fallback
-        print(f"chladni analyse: warning: {args.rig or photo}: the rig's markers were not used ({failed}); "
+        print(f"chladni analyse: warning: {rig or photo}: the rig's markers were not used ({failed}); "
               "the plate rim was used instead: is it the right rig file?", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_dict(), default=repr))
     else:
         print(summary_text(result))
+        if found:
+            print(f"  {'files:':<16} " + ", ".join(f"{k} {f}" for k, f in found) + " (found beside the photo)")
     if result.status == "ok":
         return EXIT_OK
     if result.status in _INPUT_STATUSES:
