@@ -38,10 +38,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Run 'chladni COMMAND --help' for a command's options and an example.",
     )
     parser.add_argument("--version", action="version", version=f"chladni-vision {_version()}")
+    # The common options are accepted before the command too (`chladni --debug batch ...`): the
+    # commands' copies default to SUPPRESS so that, when not given there, they keep the value
+    # parsed before the command instead of resetting it.
+    _common_options(parser, default=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("-v", "--verbose", action="count", default=0, help="more messages on stderr")
-    common.add_argument("-q", "--quiet", action="store_true", help="only errors on stderr")
-    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    _common_options(common, default=False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -52,6 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         module.register(sub, common)
     return parser
+
+
+def _common_options(parser, *, default: bool) -> None:
+    d = (lambda v: v) if default else (lambda v: argparse.SUPPRESS)
+    parser.add_argument("-v", "--verbose", action="count", default=d(0), help="more messages on stderr")
+    parser.add_argument("-q", "--quiet", action="store_true", default=d(False), help="only errors on stderr")
+    parser.add_argument("--debug", action="store_true", default=d(False), help="show tracebacks")
 
 
 def _setup_logging(args) -> None:

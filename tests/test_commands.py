@@ -181,3 +181,26 @@ def test_analyse_uses_the_rig_and_camera_beside_the_photo_as_batch_does(monkeypa
     (tmp_path / "clean.rig.json").write_text('{"plate": {"radius_mm": -1}}')  # a bad one found is named
     assert cli.main(["analyse", str(photo), "--overlay", str(tmp_path / "o.png")]) == 2
     assert "clean.rig.json: field 'plate.radius_mm'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["--debug", "analyse", "PHOTO"], ["analyse", "PHOTO", "--debug"],
+                                  ["-q", "--debug", "analyse", "PHOTO"]])
+def test_common_options_work_before_and_after_the_command(argv, monkeypatch, tmp_path):
+    from chladni_vision.errors import UnreadableError
+
+    def unreadable(p, rig=None, camera=None):
+        raise UnreadableError("cannot decode", p)
+
+    monkeypatch.setattr(analyse_cmd, "_analyse", unreadable)
+    photo = tmp_path / "p.png"
+    photo.write_bytes(b"x")
+    # before: `chladni --debug analyse ...` was "unrecognized arguments: --debug" (exit 2)
+    with pytest.raises(UnreadableError):
+        cli.main([str(photo) if a == "PHOTO" else a for a in argv])
+
+
+def test_options_before_the_command_are_not_reset_by_the_command():
+    args = cli.build_parser().parse_args(["-v", "-v", "-q", "batch", "x", "--out", "r.csv"])
+    assert (args.verbose, args.quiet, args.debug) == (2, True, False)
+    args = cli.build_parser().parse_args(["batch", "x", "--out", "r.csv"])
+    assert (args.verbose, args.quiet, args.debug) == (0, False, False)
