@@ -204,3 +204,21 @@ def test_options_before_the_command_are_not_reset_by_the_command():
     assert (args.verbose, args.quiet, args.debug) == (2, True, False)
     args = cli.build_parser().parse_args(["batch", "x", "--out", "r.csv"])
     assert (args.verbose, args.quiet, args.debug) == (0, False, False)
+
+
+def test_analyse_says_when_the_camera_was_scaled_to_the_photo(monkeypatch, tmp_path, capsys):
+    import json
+
+    from test_formats import CAMERA
+
+    photo = tmp_path / "p.png"
+    photo.write_bytes(b"x")
+    cam = tmp_path / "phone.camera.json"
+    cam.write_text(json.dumps(CAMERA))  # 3000 x 2000
+    for size, line in (([1500, 1000], f"camera:          {cam} is for 3000 x 2000 images, scaled to this "
+                                      "photo's 1500 x 1000"), ([3000, 2000], None)):
+        res = ok_result(details={"mapping": {"camera": {"image_size": size}}})
+        monkeypatch.setattr(analyse_cmd, "_analyse", lambda p, rig=None, camera=None: res)
+        assert cli.main(["analyse", str(photo), "--camera", str(cam)]) == 0
+        out = capsys.readouterr().out
+        assert (line in out) if line else ("camera:" not in out)

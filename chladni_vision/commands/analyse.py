@@ -76,8 +76,7 @@ def run(args) -> int:
         # the paths on, so later faults (a camera for another image size) name the file too.
         if rig:
             load_rig(rig)
-        if camera:
-            load_camera(camera)
+        cam_size = tuple(load_camera(camera).image_size) if camera else None
         from ..batch import analyse_photo
 
         result, overlay_error = analyse_photo(str(photo), rig and str(rig), camera and str(camera),
@@ -101,6 +100,10 @@ def run(args) -> int:
         print(json.dumps(result.to_dict(), default=repr))
     else:
         print(summary_text(result))
+        used = (((result.details or {}).get("mapping") or {}).get("camera") or {}).get("image_size")
+        if cam_size and used and tuple(used) != cam_size:  # interfaces.md: say when the matrix was scaled
+            print(f"  {'camera:':<16} {camera} is for {cam_size[0]} x {cam_size[1]} images, "
+                  f"scaled to this photo's {used[0]} x {used[1]}")
         if found:
             print(f"  {'files:':<16} " + ", ".join(f"{k} {f}" for k, f in found) + " (found beside the photo)")
     if result.status == "ok":
