@@ -1,6 +1,7 @@
 """Outputs that cannot be written are refused before the work, in one line with exit 2."""
 from __future__ import annotations
 
+import json
 import os
 
 import numpy as np
@@ -222,3 +223,28 @@ def test_analyse_says_when_the_camera_was_scaled_to_the_photo(monkeypatch, tmp_p
         assert cli.main(["analyse", str(photo), "--camera", str(cam)]) == 0
         out = capsys.readouterr().out
         assert (line in out) if line else ("camera:" not in out)
+
+
+def test_batch_of_a_shell_glob_skips_the_rig_and_other_non_photo_files(monkeypatch, tmp_path, capsys):
+    import cv2
+
+    from chladni_vision import batch
+
+    from test_batch import fake_analyse
+
+    monkeypatch.setattr(batch, "_default_analyse", fake_analyse)
+    d = tmp_path / "photos"
+    d.mkdir()
+    cv2.imwrite(str(d / "a.png"), np.zeros((16, 16), np.uint8))
+    from test_formats import RIG
+
+    (d / "a.rig.json").write_text(json.dumps(RIG))
+    (d / "notes.txt").write_text("172 Hz")
+    out = tmp_path / "r.csv"
+    # `chladni batch photos/* ...`: before, a.rig.json and notes.txt were two "unreadable" rows, exit 1
+    argv = ["batch", *sorted(map(str, d.iterdir())), "--out", str(out), "--workers", "1", "--json"]
+    assert cli.main(argv) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["files"] == 1 and "skipped 2 file(s) that are not photos" in cap.err
+    assert cli.main(["batch", str(d / "a.rig.json"), "--out", str(tmp_path / "s.csv")]) == 2
+    assert "none of the files given is a photo" in capsys.readouterr().err

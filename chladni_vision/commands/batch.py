@@ -70,7 +70,18 @@ def run(args) -> int:
         for s in args.source:
             if os.path.isdir(s):
                 raise InputError("give one folder, or photo files only (not both)", s)
-        source = args.source
+        # `chladni batch photos/* --out r.csv`: the shell also passes the rig, camera and other
+        # files; like the folder search, take only photos by their extension, and say so.
+        skipped = [s for s in args.source if os.path.isfile(s)
+                   and os.path.splitext(s)[1].lower() not in PHOTO_EXTENSIONS]
+        source = [s for s in args.source if s not in skipped]
+        if not source:
+            raise InputError("none of the files given is a photo (by its extension: .jpg, .png, .tif, .dng, ...)",
+                             args.source[0])
+        if skipped and not args.quiet:
+            kinds = ", ".join(sorted({os.path.splitext(s)[1].lower() or "(none)" for s in skipped}))
+            print(f"chladni batch: skipped {len(skipped)} file(s) that are not photos by their extension "
+                  f"({kinds})", file=sys.stderr)
     for flag, path in (("--out", args.out), ("--jsonl", args.jsonl), ("--report", args.report)):
         check_output(path, flag)
     check_output(args.overlays, "--overlays", folder=True)
