@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from . import check_output
 from ..errors import EXIT_NO_MODE, EXIT_OK, EXIT_USAGE, ChladniError, InputError
 
 EPILOG = """\
@@ -18,6 +19,10 @@ examples:
 exit codes: 0 a mode was identified; 3 the photo was read but no mode was
 identified (the JSON is still printed, its "status" says why); 2 usage error,
 unreadable photo or invalid rig/camera file (one line on stderr)."""
+
+# Formats the overlay writer (cv2.imwrite) can encode; checked before the analysis, so a
+# typo in the extension is a usage error up front and not a warning after the work.
+OVERLAY_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
 
 # Statuses that mean the input itself is bad (exit 2), not "read, but no mode" (exit 3).
 _INPUT_STATUSES = ("unreadable", "too_large", "too_small", "invalid_input", "invalid_file")
@@ -51,21 +56,31 @@ def run(args) -> int:
     from ..formats import load_camera, load_rig
     from ..result import Result
 
+    from ..batch import sidecars_for
+
     photo = Path(args.photo)
+    # The same lookup as `chladni batch` (NAME.rig.json beside the photo, else the folder's
+    # rig.json; the same for the camera), so one photo gets one answer from both commands.
+    rig, camera = sidecars_for(photo, args.rig, args.camera) if photo.is_file() else (args.rig, args.camera)
+    found = [(k, f) for k, f, given in (("rig", rig, args.rig), ("camera", camera, args.camera)) if f and not given]
     if args.overlay:
-        inputs = [x for x in (args.photo, args.rig, args.camera) if x]
+        inputs = [x for x in (args.photo, rig, camera) if x]
         if any(_same_path(args.overlay, i) for i in inputs):
             raise InputError("--overlay would overwrite an input file; choose another path", args.overlay)
+        if Path(args.overlay).suffix.lower() not in OVERLAY_EXTENSIONS:
+            raise InputError(f"--overlay must end in {', '.join(OVERLAY_EXTENSIONS)} (the picture's format)",
+                             args.overlay)
+        check_output(args.overlay, "--overlay")
     try:
         # Validate the given files first, so their faults are named before any photo work; pass
         # the paths on, so later faults (a camera for another image size) name the file too.
-        if args.rig:
-            load_rig(args.rig)
-        if args.camera:
-            load_camera(args.camera)
+        if rig:
+            load_rig(rig)
+        cam_size = tuple(load_camera(camera).image_size) if camera else None
         from ..batch import analyse_photo
 
-        result, overlay_error = analyse_photo(str(photo), args.rig, args.camera, overlay=args.overlay,
+        result, overlay_error = analyse_photo(str(photo), rig and str(rig), camera and str(camera),
+                                              overlay=args.overlay,
                                               analyse_fn=_analyse)
     except ChladniError as exc:
         _name_the_file(exc, photo)
@@ -75,11 +90,22 @@ def run(args) -> int:
     if not result.file or os.path.isabs(result.file) or result.file == str(photo):
         result.file = photo.name
     if overlay_error:
+        overlay_error = " ".join(str(overlay_error).split())  # one line, even for OpenCV's messages
         print(f"chladni analyse: warning: {args.overlay}: {overlay_error}", file=sys.stderr)
+    failed = markers_failed(result.to_dict())
+    if failed and not args.quiet:  # a wrong rig file must not pass unnoticed behind the rim fallback
+        print(f"chladni analyse: warning: {rig or photo}: the rig's markers were not used ({failed}); "
+              "the plate rim was used instead: is it the right rig file?", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_dict(), default=repr))
     else:
         print(summary_text(result))
+        used = (((result.details or {}).get("mapping") or {}).get("camera") or {}).get("image_size")
+        if cam_size and used and tuple(used) != cam_size:  # interfaces.md: say when the matrix was scaled
+            print(f"  {'camera:':<16} {camera} is for {cam_size[0]} x {cam_size[1]} images, "
+                  f"scaled to this photo's {used[0]} x {used[1]}")
+        if found:
+            print(f"  {'files:':<16} " + ", ".join(f"{k} {f}" for k, f in found) + " (found beside the photo)")
     if result.status == "ok":
         return EXIT_OK
     if result.status in _INPUT_STATUSES:
@@ -94,6 +120,13 @@ def _name_the_file(exc: ChladniError, photo) -> None:
     if exc.path is None:
         exc.path = str(photo)
         exc.args = (exc._line(),)
+
+
+def markers_failed(r: dict) -> str | None:
+    """Why a rig's markers were given but not used (the analysis fell back to the rim), or None."""
+    from ..batch import markers_not_used
+
+    return markers_not_used(r)
 
 
 def _nums(xs, spec="{:.4f}") -> str:
@@ -131,6 +164,9 @@ def summary_text(result) -> str:
                 f"residual {rect['residual_mm']:.2f} mm" if rect.get("residual_mm") is not None else None]
         bits = [b for b in bits if b]
         row("rectification", f"{rect.get('method') or '?'}" + (f" ({', '.join(bits)})" if bits else ""))
+    failed = markers_failed(r)
+    if failed:
+        row("markers", f"not used: {failed}")
     plate = r.get("plate") or {}
     if plate.get("center_px") and plate.get("radius_px") is not None:
         cx, cy = plate["center_px"]

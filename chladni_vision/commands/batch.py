@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+from . import check_output
 from ..errors import InputError
 
 EPILOG = """\
@@ -54,14 +55,36 @@ def _positive_int(s: str) -> int:
 
 def run(args) -> int:
     from ..batch import run_batch
+    from ..io import PHOTO_EXTENSIONS
 
+    # A mistyped folder is a usage error (exit 2), not a batch of one unreadable "photo" (exit 1).
+    missing = [s for s in args.source if not os.path.exists(s)]
+    if len(missing) == len(args.source):
+        raise InputError("no such folder or photo", missing[0])
+    for s in missing:
+        if os.path.splitext(s)[1].lower() not in PHOTO_EXTENSIONS:
+            raise InputError("no such folder (nor a photo file)", s)
     if len(args.source) == 1 and os.path.isdir(args.source[0]):
         source = args.source[0]
     else:
         for s in args.source:
             if os.path.isdir(s):
                 raise InputError("give one folder, or photo files only (not both)", s)
-        source = args.source
+        # `chladni batch photos/* --out r.csv`: the shell also passes the rig, camera and other
+        # files; like the folder search, take only photos by their extension, and say so.
+        skipped = [s for s in args.source if os.path.isfile(s)
+                   and os.path.splitext(s)[1].lower() not in PHOTO_EXTENSIONS]
+        source = [s for s in args.source if s not in skipped]
+        if not source:
+            raise InputError("none of the files given is a photo (by its extension: .jpg, .png, .tif, .dng, ...)",
+                             args.source[0])
+        if skipped and not args.quiet:
+            kinds = ", ".join(sorted({os.path.splitext(s)[1].lower() or "(none)" for s in skipped}))
+            print(f"chladni batch: skipped {len(skipped)} file(s) that are not photos by their extension "
+                  f"({kinds})", file=sys.stderr)
+    for flag, path in (("--out", args.out), ("--jsonl", args.jsonl), ("--report", args.report)):
+        check_output(path, flag)
+    check_output(args.overlays, "--overlays", folder=True)
     summary = run_batch(source, args.out, rig=args.rig, camera=args.camera, jsonl=args.jsonl,
                         overlays=args.overlays, report=args.report, workers=args.workers,
                         progress=False if args.quiet else None)
