@@ -504,8 +504,10 @@ def _read(sand, top, ring, models, identify_kw) -> Reading:
 
 
 #: The nodal-rim reading of powder replaces the free-edge one when its mode's mound field
-#: (geometry.mound_field_score) beats the other's by more than this.
-RIM_NODE_MARGIN = 0.0
+#: (geometry.mound_field_score) beats the other's by more than this: a tie is no evidence
+#: (0.414 against 0.417 dropped a free plate's true outer circle in an independent render;
+#: dev and dev2 lose nothing, dev easy0026 is right with it).
+RIM_NODE_MARGIN = 0.01
 
 
 def _reading_label(reading):

@@ -123,3 +123,21 @@ def test_pipeline_keeps_a_free_edge_with_powder_against_the_rim():
     got = [c.radius_over_a for c in rd.geometry.circles]
     assert len(got) == len(truth) and np.max(np.abs(np.subtract(got, truth))) < 0.04, (got, truth)
     assert rd.identification.m == 4
+
+
+def test_pipeline_keeps_the_free_edge_reading_when_the_mound_fields_tie(monkeypatch):
+    # Two readings whose modes explain the powder equally (0.414 against 0.417: an independent
+    # render of a free plate (3, 3) whose outer circle the nodal-rim reading drops) are no
+    # evidence for the nodal rim: the first reading stands unless the other beats it by
+    # RIM_NODE_MARGIN.
+    import chladni_vision.geometry as G
+
+    top = types.SimpleNamespace(center_px=C, radius_px=R)
+    r, _ = _polar()
+    plate = plate_mask((SIZE, SIZE), C, R)
+    d = np.clip(_powder("simply-supported-plate", 4, 0) + 0.5 * (r > 0.975), 0, 1).astype(np.float32) * plate
+    scores = iter([0.414, 0.417])
+    monkeypatch.setattr(G, "mound_field_score", lambda *a, **k: next(scores))
+    rd = P._read(_sand(d, plate), top, None, None, None)
+    assert P.RIM_NODE_MARGIN >= 0.005
+    assert rd.rim == {"free_edge": 0.414, "nodal_rim": 0.417, "kept": "free_edge"}
