@@ -25,12 +25,13 @@ def _num(v):
 
 
 def evidence(ident, *, contrast=None, switched=False, polarity=None, colour=False, rect_method=None,
-             legacy=None) -> dict:
+             legacy=None, rect_details=None) -> dict:
     """The raw evidence of one reading (JSON scalars; None = not measured). ident: the kept
     identify.Identification; contrast: segment's details["contrast"]; switched: the other
     polarity's reading won; polarity: pipeline's details["polarity"] (None when only one
     reading was made); colour: the colour segmentation was used; legacy: the old product of
-    hand-set factors (kept for comparison)."""
+    hand-set factors (kept for comparison); rect_details: the rectification's details (a
+    rim-only pose: how it was chosen, the pattern's point-symmetry votes, a shadow outline)."""
     ev = {k: (v.item() if hasattr(v, "item") else v) for k, v in (getattr(ident, "evidence", None) or {}).items()}
     ev.update(contrast=_num(contrast), polarity_switched=bool(switched), polarity_checked=polarity is not None,
               colour=bool(colour), rect_method=rect_method, legacy_confidence=_num(legacy))
@@ -43,6 +44,12 @@ def evidence(ident, *, contrast=None, switched=False, polarity=None, colour=Fals
         if other and sc.get(kept) is not None:
             margin = sc[kept] - (sc[other[0]] if sc[other[0]] is not None else -1.0)
     ev["polarity_margin"] = margin
+    rd = rect_details or {}
+    sym = rd.get("pose_symmetry")
+    # (z0, z1, local margin 0, local margin 1): the vote for the kept pose (signed toward it)
+    ev.update(rim_pose_choice=rd.get("pose_choice"), rim_shadow=rd.get("shadow"),
+              rim_search=rd.get("rim_search"),
+              rim_pose_vote=_num(abs(sym[0] + sym[1])) if sym is not None and len(sym) >= 2 else None)
     return ev
 
 
@@ -125,6 +132,37 @@ FEATURES = {
     "polarity_margin": lambda ev: _clip(_get(ev, "polarity_margin", 1.0), -0.5, 1.0),
     "colour": lambda ev: float(bool(ev.get("colour"))),
     "rim_only": lambda ev: float(ev.get("rect_method") == "rim"),
+    # session 5: what the misreads leave. The runner-up counts (m, interior circles): its
+    # posterior when it differs from the reading by circles only (a circle missed or one too
+    # many) and when it differs in m (a diameter too many or too few)
+    "log_counts_lead": lambda ev: _clip(math.log(max(_get(ev, "counts_posterior"), 1e-6))
+                                        - math.log(max(_get(ev, "second_counts_posterior"), 1e-6)), 0.0, 12.0),
+    "circle_rival": lambda ev: _clip(_get(ev, "second_counts_posterior"), 0.0, 0.5) / 0.5
+    * float(ev.get("second_counts_m") is not None and _get(ev, "second_counts_m", -1) == _get(ev, "m")),
+    "m_rival": lambda ev: _clip(_get(ev, "second_counts_posterior"), 0.0, 0.5) / 0.5
+    * float(ev.get("second_counts_m") is not None and _get(ev, "second_counts_m", -1) != _get(ev, "m")),
+    # the weakest circle the label counts, against the pattern's strong lines (a spurious
+    # circle is usually the faintest), and the least complete one
+    "weak_circle": lambda ev: 0.0 if ev.get("min_matched_rel_strength") is None
+    else _clip((0.5 - _get(ev, "min_matched_rel_strength")) / 0.5, 0.0, 1.0),
+    "partial_circle": lambda ev: 0.0 if ev.get("min_matched_coverage") is None
+    else _clip((0.8 - _get(ev, "min_matched_coverage")) / 0.5, 0.0, 1.0),
+    # the strongest circle the label leaves unexplained (a missed nodal circle of the truth)
+    "extra_circle": lambda ev: _clip(_get(ev, "max_extra_rel_strength"), 0.0, 1.0),
+    # the diameters' own comb score for the reported m (m >= 1): a lone or faint diameter
+    "weak_diameters": lambda ev: 0.0 if _get(ev, "m") < 1 or ev.get("m_score") is None
+    else _clip((0.5 - _get(ev, "m_score")) / 0.5, 0.0, 1.0),
+    # a rim-only pose the pattern's symmetry did not decide (the optical-axis guess), a rim
+    # found as a shadow's outline or in colour only
+    # the radii fit another m better than the reported one (log-likelihood, bounded)
+    "radii_other_m": lambda ev: _clip(-_get(ev, "radii_lead"), 0.0, 6.0) / 3.0,
+    # another counts' nodal pattern looks as much like the sand as the reading's own
+    "pattern_rival": lambda ev: 0.0 if ev.get("pattern_rival") is None
+    else _clip(_get(ev, "pattern_rival") + 0.1, 0.0, 0.2) / 0.1,
+    "rim_pose_guess": lambda ev: float(ev.get("rect_method") == "rim"
+                                       and ev.get("rim_pose_choice") == "optical axis nearest the plate centre"),
+    "rim_shadow": lambda ev: float(ev.get("rect_method") == "rim" and bool(ev.get("rim_shadow"))),
+    "rim_colour": lambda ev: float(ev.get("rect_method") == "rim" and ev.get("rim_search") == "colour"),
 }
 
 
@@ -138,7 +176,9 @@ SIGNS = {"logit_label": 1, "log_label_lead": 1, "logit_counts": 1, "log_counts":
          "unmatched_share": -1, "logit_edge": 1, "m_score_margin": 1, "m_uncounted": -1, "m_unseen": -1,
          "m_zero": 0, "few_diameters": -1, "lone_doubt": -1, "order_lead": -1, "low_symmetry": -1, "low_purity": -1,
          "two_mode_gain": -1, "ellipticity": -1, "antinodes": -1, "polarity_switched": -1,
-         "polarity_checked": -1, "polarity_margin": 1, "colour": -1, "rim_only": -1}
+         "polarity_checked": -1, "polarity_margin": 1, "colour": -1, "rim_only": -1,
+         "log_counts_lead": 1, "circle_rival": -1, "m_rival": -1, "weak_circle": -1, "partial_circle": -1,
+         "extra_circle": -1, "weak_diameters": -1, "radii_other_m": -1, "pattern_rival": -1, "rim_pose_guess": -1, "rim_shadow": -1, "rim_colour": -1}
 
 
 def features(ev: dict, names=None) -> dict:

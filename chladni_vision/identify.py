@@ -991,6 +991,31 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         fit *= 1.0 - 0.5 * min(1.0, max(0.0, float(two.gain)) / two_mode_gain)
     # The raw evidence behind the confidence (confidence.py turns it into a probability).
     second = float(np.sort(p_labels)[-2]) if len(p_labels) >= 2 else 0.0
+    # The runner-up counts (m, interior circles), model-free like "exact (m, n)": a misread
+    # differs from the truth by one circle or one m, so what the posterior says of the nearest
+    # other reading is the doubt the label posterior hides when many variants share one label.
+    counts_key = tab.m * 100 + tab.k
+    ck, ck_idx = np.unique(counts_key, return_inverse=True)
+    p_ck = np.bincount(ck_idx, weights=p)
+    p_ck[ck == best_m * 100 + k_real] = -1.0
+    j2 = int(np.argmax(p_ck)) if len(p_ck) >= 2 else None
+    second_counts = (None, None, 0.0) if j2 is None or p_ck[j2] < 0 else \
+        (int(ck[j2] // 100), int(ck[j2] % 100), float(p_ck[j2]))
+    # How strong the weakest line the label rests on is, against the pattern's strong lines
+    # (a spurious circle that made the label is usually the faintest one).
+    rel_all = _relative_strength(meas.strength)
+    m_scores = dict(meas.m_scores or {})
+    # What the radii alone say: the reading's radii log-likelihood over the best of another m
+    # (< 0: the circles fit another number of diameters better, and the diameters' evidence
+    # overruled them - a streak read as a lone diameter), and the best pattern-check score
+    # among the checked labels with other counts over the reading's own.
+    other_m = tab.m != best_m
+    radii_lead = float(radii_ll[best_i] - radii_ll[other_m].max()) if other_m.any() and J else None
+    pattern_rival = None
+    if pattern is not None and pattern_score is not None:
+        rivals = [pattern["group_score"][g] for g in pattern["checked"]
+                  if counts_key[tab.group == g][0] != best_m * 100 + k_real]
+        pattern_rival = float(max(rivals) - pattern_score) if rivals else None
     evidence = {
         "label_posterior": p_label, "second_label_posterior": second, "model_posterior": p_model,
         "counts_posterior": p_counts, "edge_posterior": p_edge, "fit_factor": fit, "m": best_m,
@@ -1001,7 +1026,13 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         "lone_doubt": meas.lone_doubt if best_m == 1 else None, "point_symmetry": meas.point_symmetry,
         "order_lead": order_lead, "angular_purity": meas.angular_purity,
         "ellipticity_max": float(ell_strong.max()) if ell_strong.size else None,
-        "two_mode_gain": None if two is None else float(two.gain), "particles": meas.particles}
+        "two_mode_gain": None if two is None else float(two.gain), "particles": meas.particles,
+        "second_counts_m": second_counts[0], "second_counts_circles": second_counts[1],
+        "second_counts_posterior": second_counts[2],
+        "min_matched_rel_strength": float(min(rel_all[j] for j, _ in matched)) if matched else None,
+        "min_matched_coverage": float(min(meas.coverage[j] for j, _ in matched)) if matched else None,
+        "max_extra_rel_strength": float(max(rel_all[j] for j in extra_idx)) if extra_idx else 0.0,
+        "m_score": m_scores.get(best_m), "radii_lead": radii_lead, "pattern_rival": pattern_rival}
     out = Identification(
         evidence=evidence, status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
         nodal_circles=raw_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,

@@ -391,7 +391,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     legacy = float(ident.confidence) * (POLARITY_SWITCH_CONFIDENCE if switched else 1.0) \
         * contrast_factor(st.sand.details.get("contrast"))
     ev = C.evidence(ident, contrast=st.sand.details.get("contrast"), switched=switched, polarity=pol,
-                    colour=bool(tm.get("colour")), rect_method=st.rect.method, legacy=legacy)
+                    colour=bool(tm.get("colour")), rect_method=st.rect.method, legacy=legacy,
+                    rect_details=st.rect.details)
     # The reported confidence is the fitted model's P(right | evidence) (confidence.py); a
     # reading that is no clean mode keeps identify's "don't trust" guess confidence (<= 0.1).
     p_right = C.predict(ev)

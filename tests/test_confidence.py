@@ -131,3 +131,24 @@ def test_a_superposition_gets_a_low_confidence():
 def test_a_blank_plate_gets_no_confidence():
     res = _render_result(model="free-plate", m=2, n=1, grains=0)
     assert res.status != "ok" and res.confidence <= 0.1
+
+
+def test_the_misread_cues_point_the_way_physics_gives():
+    """The session-5 cues: another counts' pattern scoring as well as the reading's own, the
+    radii fitting another m, a faint or partial circle, a weak diameter comb and a runner-up
+    that differs in m each raise their feature from 0; the clean reading leaves them at 0."""
+    clean = {**CLEAN, "pattern_rival": -0.25, "radii_lead": 2.0, "min_matched_coverage": 1.0,
+             "m_score": 0.8, "second_counts_posterior": 0.0, "second_counts_m": 2,
+             "min_matched_rel_strength": 1.0, "max_extra_rel_strength": 0.0}
+    cues = {"pattern_rival": {"pattern_rival": 0.05}, "radii_other_m": {"radii_lead": -2.0},
+            "partial_circle": {"min_matched_coverage": 0.4}, "weak_diameters": {"m_score": 0.2},
+            "m_rival": {"second_counts_posterior": 0.3, "second_counts_m": 1},
+            "circle_rival": {"second_counts_posterior": 0.3}, "extra_circle": {"max_extra_rel_strength": 0.8},
+            "weak_circle": {"min_matched_rel_strength": 0.2}}
+    f0 = C.features(clean)
+    for name, change in cues.items():
+        assert f0[name] == 0.0, name
+        assert C.features({**clean, **change})[name] > 0.3, name
+        assert C.SIGNS[name] == -1, name
+    assert C.features({**clean, "radii_lead": None})["radii_other_m"] == 0.0
+    assert C.features({**clean, "second_counts_posterior": 0.3})["m_rival"] == 0.0

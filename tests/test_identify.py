@@ -751,3 +751,44 @@ def test_a_lopsided_powder_m1_reading_is_not_confident_and_others_are_not_touche
     assert Measurement.from_geometry(geom).point_symmetry == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(ValueError, match="point_symmetry"):
         Measurement(m_scores={1: 1}, point_symmetry=1.5)
+
+
+def test_evidence_says_when_the_radii_fit_another_m_than_the_diameters_chose():
+    """A centre-held (0, 2) whose radii are exact but whose sand also shows one straight line
+    (a specular streak read as a diameter): the diameters make it an m = 1 reading, and the
+    evidence records that the radii fit m = 0 better (radii_lead < 0) and that the runner-up
+    counts differ in m; the same radii with no line leave the radii on the reading's side."""
+    mode = physics.get_mode("centre-held-plate", 0, 2)
+    r = np.array(mode.circle_radii_over_a)
+    kw = dict(radii_over_a=r, radii_std_over_a=np.full(len(r), 0.002), coverage=np.full(len(r), 1.0),
+              rim_is_nodal=False, centre_blob=True, clamp_ring=False)
+    streak = identify(Measurement(m_scores={0: 0.0, 1: 0.77, 2: 0.54, 3: 0.43}, **kw))
+    assert streak and streak.m == 1
+    ev = streak.evidence
+    assert ev["radii_lead"] < -1.0
+    assert ev["second_counts_m"] == 0 and ev["second_counts_circles"] == 2
+    assert 0.0 <= ev["second_counts_posterior"] < ev["counts_posterior"]
+    assert ev["min_matched_rel_strength"] == pytest.approx(1.0, abs=1e-9)
+    assert ev["max_extra_rel_strength"] == 0.0
+    assert ev["m_score"] == pytest.approx(0.77, abs=1e-9)
+    clean = identify(Measurement(m_scores={0: 0.6, 1: 0.3, 2: 0.2}, **kw))
+    assert clean and (clean.m, clean.n) == (0, 2)
+    assert clean.evidence["radii_lead"] >= 0.0
+
+
+def test_evidence_names_the_weakest_counted_circle_and_the_strongest_left_out():
+    """The weakest matched circle's strength relative to the pattern's strong lines, and an
+    unexplained circle's, are recorded (a spurious circle that made the label is the faintest)."""
+    mode = physics.get_mode("clamped-membrane", 2, 3)
+    r = np.r_[mode.circle_radii_over_a, 0.25]
+    order = np.argsort(r)
+    strength = np.r_[np.ones(len(mode.circle_radii_over_a)), 0.3][order]
+    meas = Measurement(m_scores={2: 0.9, 1: 0.5, 3: 0.5, 4: 0.6}, radii_over_a=r[order],
+                       radii_std_over_a=np.full(len(r), 0.002), coverage=np.full(len(r), 0.95),
+                       strength=strength, rim_is_nodal=True, clamp_ring=True)
+    idf = identify(meas)
+    assert idf and (idf.m, idf.n) == (2, 3)
+    ev = idf.evidence
+    assert ev["min_matched_rel_strength"] == pytest.approx(1.0, abs=1e-6)
+    assert ev["max_extra_rel_strength"] == pytest.approx(0.3, abs=1e-6)
+    assert ev["min_matched_coverage"] == pytest.approx(0.95, abs=1e-9)
