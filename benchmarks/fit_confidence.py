@@ -4,7 +4,7 @@
         [--features a,b,c] [--out chladni_vision/data/confidence_model.json]
 
 Without --features the features are selected (below). The stored model was made with
---features log_fit,logit_counts,few_diameters,max_z_over3,rim_only_pattern --l2 3 on dev,
+--features logit_counts,log_fit,few_diameters,max_z_over3,unmatched_share,pattern_rival --l2 3 on dev,
 dev2, quick, heldout and fresh.
 
 P(exact (m, n) right | features) by L2-regularised logistic regression (scipy.optimize), on

@@ -159,6 +159,10 @@ FEATURES = {
     # another counts' nodal pattern looks as much like the sand as the reading's own
     "pattern_rival": lambda ev: 0.0 if ev.get("pattern_rival") is None
     else _clip(_get(ev, "pattern_rival") + 0.1, 0.0, 0.2) / 0.1,
+    # ... and scores better than it: the sand looks more like a mode of other counts than
+    # like the one read (right in 5 of 22 such readings of the five benchmark sets)
+    "rival_pattern_wins": lambda ev: 0.0 if ev.get("pattern_rival") is None
+    else _clip(_get(ev, "pattern_rival") / 0.05, 0.0, 1.0),
     "rim_pose_guess": lambda ev: float(ev.get("rect_method") == "rim"
                                        and ev.get("rim_pose_choice") == "optical axis nearest the plate centre"),
     "rim_shadow": lambda ev: float(ev.get("rect_method") == "rim" and bool(ev.get("rim_shadow"))),
@@ -178,7 +182,7 @@ SIGNS = {"logit_label": 1, "log_label_lead": 1, "logit_counts": 1, "log_counts":
          "two_mode_gain": -1, "ellipticity": -1, "antinodes": -1, "polarity_switched": -1,
          "polarity_checked": -1, "polarity_margin": 1, "colour": -1, "rim_only": -1,
          "log_counts_lead": 1, "circle_rival": -1, "m_rival": -1, "weak_circle": -1, "partial_circle": -1,
-         "extra_circle": -1, "weak_diameters": -1, "radii_other_m": -1, "pattern_rival": -1, "rim_pose_guess": -1, "rim_shadow": -1, "rim_colour": -1}
+         "extra_circle": -1, "weak_diameters": -1, "radii_other_m": -1, "pattern_rival": -1, "rival_pattern_wins": -1, "rim_pose_guess": -1, "rim_shadow": -1, "rim_colour": -1}
 
 
 def features(ev: dict, names=None) -> dict:

@@ -152,3 +152,23 @@ def test_the_misread_cues_point_the_way_physics_gives():
         assert C.SIGNS[name] == -1, name
     assert C.features({**clean, "radii_lead": None})["radii_other_m"] == 0.0
     assert C.features({**clean, "second_counts_posterior": 0.3})["m_rival"] == 0.0
+
+
+#: The evidence recorded for dev2 bolted0000 (a centre-held (0, 2) on brass whose specular
+#: streak was read as a lone diameter: free plate (1, 2), both circles exact, label posterior
+#: 0.998): the centre-held (0, 2) pattern scores 0.09 better on the sand than the reading.
+STREAK_MISREAD = {**CLEAN, "label_posterior": 0.99778, "second_label_posterior": 0.00205,
+                  "counts_posterior": 0.99778, "fit_factor": 0.39654, "m": 1, "n_predicted": 2, "n_measured": 2,
+                  "n_matched": 2, "max_z": 1.93454, "residual_excess_over_a": 0.01038, "pattern_score": 0.70394,
+                  "m_score_margin": 0.22459, "counted_m": 1, "lone_doubt": 0.0, "point_symmetry": 0.84229,
+                  "two_mode_gain": 0.01428, "contrast": 10.9, "second_counts_m": 0, "second_counts_circles": 2,
+                  "second_counts_posterior": 0.00205, "radii_lead": -1.93, "pattern_rival": 0.08591}
+
+
+def test_a_reading_whose_rival_pattern_fits_the_sand_better_is_not_confident():
+    """The stored model doubts a sure label when the pattern check scores another counts'
+    mode higher on the same sand (the five-feature model of session 4 gave it 0.94, above
+    every set's 5th percentile of right answers)."""
+    assert "pattern_rival" in C.load_model()["features"]
+    assert C.predict(STREAK_MISREAD) <= 0.75
+    assert C.predict({**STREAK_MISREAD, "pattern_rival": -0.2}) >= 0.85
