@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -179,16 +180,46 @@ def polar_warp(image, center_px, radius_px, *, valid=None, n_r: int | None = Non
         raise ValueError(f"radius_px: must be a finite radius > 4 px, got {radius_px!r}")
     if n_r is None:
         n_r = int(np.clip(round(R * r_max_over_a), 100, 600))
-    mx, my = polar_maps(center_px, R * r_max_over_a, n_r, n_theta)
+    grid = (float(center_px[0]), float(center_px[1]), R * r_max_over_a, int(n_r), int(n_theta))
+    mx, my = _polar_maps(*grid)
     img = np.ascontiguousarray(image, dtype=np.float32)
     vals = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     if valid is None:
         valid = np.ones(img.shape[:2], bool)
-    v = cv2.remap(np.ascontiguousarray(valid, dtype=np.float32), mx, my, cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_CONSTANT) > 0.5
+    v = _polar_valid(valid, grid)
     r = np.arange(n_r) * (r_max_over_a / n_r)
     th = np.arange(n_theta) * (360.0 / n_theta)
     return Polar(values=vals, valid=v, r_over_a=r, theta_deg=th)
+
+
+def _polar_valid(valid, grid: tuple) -> np.ndarray:
+    """remap(valid as float32, on the polar maps of ``grid`` = (cx, cy, radius, n_r, n_theta))
+    > 0.5. A bool mask's warp is cached (read-only) on the mask's bits and the grid: the plate
+    mask is the same disc photo after photo (the top view puts the plate at its centre at a
+    fixed radius) and several warps of one photo share it (measure, the pattern check, each
+    polarity reading); the key, a digest of the packed bits, costs a tenth of the float32 copy
+    and remap it spares."""
+    import cv2
+
+    valid = np.asarray(valid)
+    key = None
+    if valid.dtype == bool:
+        key = (grid, valid.shape, hashlib.blake2b(np.packbits(valid), digest_size=16).digest())
+        v = _VALID_CACHE.get(key)
+        if v is not None:
+            return v
+    v = cv2.remap(np.ascontiguousarray(valid, dtype=np.float32), *_polar_maps(*grid),
+                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT) > 0.5
+    if key is not None:
+        v.flags.writeable = False        # shared by every caller with this mask
+        if len(_VALID_CACHE) >= 8:
+            _VALID_CACHE.pop(next(iter(_VALID_CACHE)))
+        _VALID_CACHE[key] = v
+    return v
+
+
+#: polar_warp's valid masks, keyed on the mask's bits and the maps (at most 8, oldest out)
+_VALID_CACHE: dict = {}
 
 
 def _as_polar(x, center_px, radius_px, valid) -> Polar:
@@ -1321,9 +1352,14 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # the comb correlations.
     lines0 = sand.mask & sand.plate_mask if sand.particles != "antinodes" else \
         (sand.plate_mask & ~sand.mask)
-    pol_sat, sat = pol, None
-    if lines0.sum() > 50:
-        sat = float(np.percentile(E[lines0], 90))
+    lines = sand.mask if sand.particles != "antinodes" else lines0
+    pol_sat, sat, e_lines = pol, None, None
+    if np.count_nonzero(lines0) > 50:
+        e_lines = E[lines0]
+        sat = float(np.percentile(e_lines, 90, overwrite_input=True))
+        # (segment's mask lies on the plate: the lines' level below is taken on these values)
+        if not (lines is lines0 or np.array_equal(lines, lines0)):
+            e_lines = None
         if sat > 0:
             pol_sat = Polar(np.minimum(pol.values, sat), pol.valid, pol.r_over_a, pol.theta_deg)
         else:
@@ -1410,8 +1446,8 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
     # 5. rim (before the circles: sand against a clamped rim is no interior circle)
     fin = prof[np.isfinite(prof) & (r > 0.3)]
     floor = float(np.percentile(fin, 25)) if len(fin) else 0.0
-    lines = sand.mask if sand.particles != "antinodes" else (sand.plate_mask & ~sand.mask)
-    line_level = float(np.percentile(E[lines], 75)) if lines.any() else 1.0
+    line_level = float(np.percentile(e_lines, 75, overwrite_input=True)) if e_lines is not None \
+        else float(np.percentile(E[lines], 75)) if lines.any() else 1.0
     rim_is_nodal = _rim_is_nodal(sand, floor, line_level, details)
     bolt = centre_bolt_radius(pol, r_in)
     details["centre_bolt_radius_over_a"] = bolt

@@ -29,6 +29,45 @@ def test_polar_warp_convention():
     assert abs(p.r_over_a[int(np.argmax(row0))] - 0.6) < 1e-9
 
 
+def test_polar_valid_is_cached_on_the_masks_bits_and_the_grid():
+    # The plate mask's polar warp is cached (the same disc photo after photo): a second warp
+    # with an equal mask (another array) reuses it, read-only; a mask that differs in one
+    # pixel, another grid or another centre gets its own warp, equal to an uncached remap.
+    import cv2
+
+    from chladni_vision import geometry as G
+
+    yy, xx = np.mgrid[:121, :121]
+    disc = (xx - 60.3) ** 2 + (yy - 59.8) ** 2 < 50.0 ** 2
+    img = np.random.default_rng(1).random((121, 121)).astype(np.float32)
+
+    def uncached(mask, c, n_r, n_theta):
+        mx, my = polar_maps(c, 55.0, n_r, n_theta)
+        return cv2.remap(mask.astype(np.float32), mx, my, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT) > 0.5
+
+    G._VALID_CACHE.clear()
+    p1 = polar_warp(img, (60.0, 60.0), 55.0, valid=disc, n_r=80, n_theta=180)
+    p2 = polar_warp(img * 2, (60.0, 60.0), 55.0, valid=disc.copy(), n_r=80, n_theta=180)
+    assert p2.valid is p1.valid and not p1.valid.flags.writeable
+    assert np.array_equal(p2.values, 2 * p1.values)
+    np.testing.assert_array_equal(p1.valid, uncached(disc, (60.0, 60.0), 80, 180))
+    holed = disc.copy()
+    holed[60, 40:81] = False                  # a one-pixel-wide cut through the disc
+    p3 = polar_warp(img, (60.0, 60.0), 55.0, valid=holed, n_r=80, n_theta=180)
+    np.testing.assert_array_equal(p3.valid, uncached(holed, (60.0, 60.0), 80, 180))
+    assert p3.valid.sum() < p1.valid.sum()
+    for c, n_r, n_theta in [((60.0, 60.0), 60, 180), ((60.0, 60.0), 80, 90), ((58.5, 61.0), 80, 180)]:
+        p4 = polar_warp(img, c, 55.0, valid=disc, n_r=n_r, n_theta=n_theta)
+        np.testing.assert_array_equal(p4.valid, uncached(disc, c, n_r, n_theta))
+    # a fractional (float) mask is warped as it is, never cached
+    soft = disc * np.float32(0.6)
+    n_cached = len(G._VALID_CACHE)
+    p5 = polar_warp(img, (60.0, 60.0), 55.0, valid=soft, n_r=80, n_theta=180)
+    np.testing.assert_array_equal(p5.valid, uncached(soft, (60.0, 60.0), 80, 180))
+    assert len(G._VALID_CACHE) == n_cached
+
+
 @pytest.mark.parametrize("interp", ["linear", "nearest"])
 def test_cached_polar_maps_give_warp_polars_very_pixels(interp):
     # The maps are cached and remapped instead of cv2.warpPolar (which rebuilds them each
