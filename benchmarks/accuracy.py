@@ -86,6 +86,19 @@ SUITES = {
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
 
+#: The suite flags, in --help order (each one a key of SUITES).
+SUITE_HELP = {
+    "quick": "the quick suite (default): ~200 photos of 2.4 MP",
+    "full": "the full suite: synthetic/full.toml and larger groups, mostly 12 MP",
+    "heldout": "the quick suite's groups with other seeds (~180 photos): confirm what quick tuned",
+    "fresh": "the same groups with seeds never tuned on (~180 photos): a final check",
+    "fresh2": "seeds 992-996 (~180 photos), unseen: the final check since fresh was read",
+    "dev2": "a second development set, seeds 1012-1016",
+    "fresh3": "unseen set for the final check (seeds 1002-1006): never tune on it",
+    "dev": "a larger development set (~260 photos, seeds 982-986): tune here",
+    "tiny": "4 small photos: a smoke test of the benchmark itself",
+}
+
 # Issue 4 "Accuracy and speed to reach": (label, group, metric, op, target).
 TARGETS = [
     ("markers, tilt <= 20, moderate noise: exact (m, n)", "easy", "exact", ">=", 0.98),
@@ -850,24 +863,8 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     size = ap.add_mutually_exclusive_group()
-    size.add_argument("--quick", dest="suite", action="store_const", const="quick",
-                      help="the quick suite (default): ~200 photos of 2.4 MP")
-    size.add_argument("--full", dest="suite", action="store_const", const="full",
-                      help="the full suite: synthetic/full.toml and larger groups, mostly 12 MP")
-    size.add_argument("--heldout", dest="suite", action="store_const", const="heldout",
-                      help="the quick suite's groups with other seeds (~180 photos): confirm what quick tuned")
-    size.add_argument("--fresh", dest="suite", action="store_const", const="fresh",
-                      help="the same groups with seeds never tuned on (~180 photos): a final check")
-    size.add_argument("--fresh2", dest="suite", action="store_const", const="fresh2",
-                      help="seeds 992-996 (~180 photos), unseen: the final check since fresh was read")
-    size.add_argument("--dev2", dest="suite", action="store_const", const="dev2",
-                      help="a second development set, seeds 1012-1016")
-    size.add_argument("--fresh3", dest="suite", action="store_const", const="fresh3",
-                      help="unseen set for the final check (seeds 1002-1006): never tune on it")
-    size.add_argument("--dev", dest="suite", action="store_const", const="dev",
-                      help="a larger development set (~260 photos, seeds 982-986): tune here")
-    size.add_argument("--tiny", dest="suite", action="store_const", const="tiny",
-                      help="4 small photos: a smoke test of the benchmark itself")
+    for name, text in SUITE_HELP.items():
+        size.add_argument(f"--{name}", dest="suite", action="store_const", const=name, help=text)
     size.add_argument("--recipe", action="append", metavar="TOML", help="instead: these recipe files")
     ap.add_argument("--out", type=Path, help="output folder (default benchmarks/results/accuracy-SUITE)")
     ap.add_argument("--data", type=Path, help="keep the renders here and reuse them next time "

@@ -152,8 +152,6 @@ FEATURES = {
     # the diameters' own comb score for the reported m (m >= 1): a lone or faint diameter
     "weak_diameters": lambda ev: 0.0 if _get(ev, "m") < 1 or ev.get("m_score") is None
     else _clip((0.5 - _get(ev, "m_score")) / 0.5, 0.0, 1.0),
-    # a rim-only pose the pattern's symmetry did not decide (the optical-axis guess), a rim
-    # found as a shadow's outline or in colour only
     # the radii fit another m better than the reported one (log-likelihood, bounded)
     "radii_other_m": lambda ev: _clip(-_get(ev, "radii_lead"), 0.0, 6.0) / 3.0,
     # another counts' nodal pattern looks as much like the sand as the reading's own
@@ -163,6 +161,8 @@ FEATURES = {
     # like the one read (right in 5 of 22 such readings of the five benchmark sets)
     "rival_pattern_wins": lambda ev: 0.0 if ev.get("pattern_rival") is None
     else _clip(_get(ev, "pattern_rival") / 0.05, 0.0, 1.0),
+    # a rim-only pose the pattern's symmetry did not decide (the optical-axis guess), a rim
+    # found as a shadow's outline or in colour only
     "rim_pose_guess": lambda ev: float(ev.get("rect_method") == "rim"
                                        and ev.get("rim_pose_choice") == "optical axis nearest the plate centre"),
     "rim_shadow": lambda ev: float(ev.get("rect_method") == "rim" and bool(ev.get("rim_shadow"))),

@@ -537,7 +537,7 @@ def _powder_rim_reading(first: Reading, top, ring, models, identify_kw) -> Readi
 
     sand = first.sand
     node_sand = replace(sand, details={**(sand.details or {}), "rim_antinode": False})
-    e_free = np.array(nodal_evidence(sand), copy=True)
+    e_free = nodal_evidence(sand)           # read-only; the cache's next entry does not touch it
     if np.array_equal(nodal_evidence(node_sand), e_free):
         return first
     second = _read_once(node_sand, top, ring, models, identify_kw)

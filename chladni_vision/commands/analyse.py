@@ -56,7 +56,7 @@ def run(args) -> int:
     from ..formats import load_camera, load_rig
     from ..result import Result
 
-    from ..batch import sidecars_for
+    from ..batch import markers_not_used, sidecars_for
 
     photo = Path(args.photo)
     # The same lookup as `chladni batch` (NAME.rig.json beside the photo, else the folder's
@@ -92,7 +92,7 @@ def run(args) -> int:
     if overlay_error:
         overlay_error = " ".join(str(overlay_error).split())  # one line, even for OpenCV's messages
         print(f"chladni analyse: warning: {args.overlay}: {overlay_error}", file=sys.stderr)
-    failed = markers_failed(result.to_dict())
+    failed = markers_not_used(result.to_dict())
     if failed and not args.quiet:  # a wrong rig file must not pass unnoticed behind the rim fallback
         print(f"chladni analyse: warning: {rig or photo}: the rig's markers were not used ({failed}); "
               "the plate rim was used instead: is it the right rig file?", file=sys.stderr)
@@ -122,19 +122,13 @@ def _name_the_file(exc: ChladniError, photo) -> None:
         exc.args = (exc._line(),)
 
 
-def markers_failed(r: dict) -> str | None:
-    """Why a rig's markers were given but not used (the analysis fell back to the rim), or None."""
-    from ..batch import markers_not_used
-
-    return markers_not_used(r)
-
-
 def _nums(xs, spec="{:.4f}") -> str:
     return " ".join(spec.format(x) for x in xs if x is not None) or "-"
 
 
 def summary_text(result) -> str:
     """A short human summary: mode, model, confidence, radii beside theory's, rectification."""
+    from ..batch import markers_not_used
     from ..report import theory_radii
 
     r = result.to_dict()
@@ -164,7 +158,7 @@ def summary_text(result) -> str:
                 f"residual {rect['residual_mm']:.2f} mm" if rect.get("residual_mm") is not None else None]
         bits = [b for b in bits if b]
         row("rectification", f"{rect.get('method') or '?'}" + (f" ({', '.join(bits)})" if bits else ""))
-    failed = markers_failed(r)
+    failed = markers_not_used(r)
     if failed:
         row("markers", f"not used: {failed}")
     plate = r.get("plate") or {}
