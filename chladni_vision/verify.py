@@ -192,7 +192,11 @@ def _neighbour_fields(model, m1, n1, hub, nu, n_phi, n_full, step, r_bytes, th_b
     groups = []         # (m2, n2, [phi2, ...]) in the order the candidates are tried
     for m2 in (m1 - 1, m1, m1 + 1):
         for n2 in (n1 - 1, n1, n1 + 1):
-            if m2 < 0 or (m2, n2) == (m1, n1) or not _has_mode(model, m2, n2, hub, nu):
+            # Same m, another n: never near one frequency (a family's radial roots lie ~pi
+            # apart), so no drive excites both, while the pair imitates a single mode's lines
+            # shifted off the exact radii (sand heaping to one side of a nodal circle).
+            if m2 < 0 or (m2 == m1 and n2 != n1) or (m2, n2) == (m1, n1) \
+                    or not _has_mode(model, m2, n2, hub, nu):
                 continue
             groups.append((m2, n2, [0.0] if m2 == 0 else [k * 360.0 / m2 / n_phi for k in range(n_phi)]))
     cand = [(m2, n2, p) for m2, n2, phis in groups for p in phis]
@@ -226,7 +230,8 @@ def two_mode_fit(pe: PolarEvidence, hypothesis, phi_deg=None, *, step: int = 3, 
     A^2 = u1^2 + w^2 u2^2 + 2 w u1 u2 cos(phase); the sand collects where A is small. The
     template is exp(-d^2 / 2 s^2) with d = A / |grad| (the single-mode distance when w = 0,
     the gradient of the in-phase and quadrature parts combined). Candidates: the same model's
-    neighbours (m +- 1, n +- 1) at n_phi orientations and the degenerate partner (m, n)
+    neighbours (m +- 1, n - 1 .. n + 1) at n_phi orientations (not (m, n +- 1): never near one
+    frequency, see _neighbour_fields) and the degenerate partner (m, n)
     rotated by 90 / m degrees; weights w and phases as given. On a grid reduced by ``step``
     (120 x 54 at 3), every mix as a linear combination of three field products: ~10-15 ms.
     """

@@ -117,7 +117,7 @@ def test_one_mode_is_not_explained_better_by_two(model, m, n, phi):
     assert fit.single > 0.85 and fit.gain < 0.5 * TWO_MODE_GAIN, fit
 
 
-@pytest.mark.parametrize("second,weight,phase", [((3, 2), 0.45, 0.0), ((2, 3), 0.5, 0.0), ((1, 2), 0.7, 90.0)])
+@pytest.mark.parametrize("second,weight,phase", [((3, 2), 0.45, 0.0), ((1, 3), 0.5, 0.0), ((1, 2), 0.7, 90.0)])
 def test_two_modes_mixed_are_explained_better_by_two(second, weight, phase):
     from chladni_vision.identify import TWO_MODE_GAIN
     from chladni_vision.verify import two_mode_fit
@@ -129,6 +129,20 @@ def test_two_modes_mixed_are_explained_better_by_two(second, weight, phase):
     # Which neighbour is mixed in is a hint (a coarse search: 6 orientations, 2 weights).
     if second == (3, 2):
         assert fit.second == second, fit
+
+
+@pytest.mark.parametrize("m,n", [(2, 2), (5, 2), (1, 2)])
+def test_no_pair_of_one_order_is_tried(m, n):
+    """(m, n) and (m, n + 1) are never near one frequency, so no drive excites both; mixed, they
+    only move the lines off the exact radii (as sand heaping to one side of a circle does).
+    two_mode_fit leaves such pairs out: the neighbour it reports has another m (or is the
+    degenerate partner (m, n) itself)."""
+    from chladni_vision.verify import two_mode_fit
+
+    pe = _two_mode_pattern("clamped-plate", m, n, 20.0, m, n + 1, 20.0, 0.4, 0.0)
+    phi_fit = pattern_scores(pe, [("clamped-plate", m, n, None)])[0][1]
+    fit = two_mode_fit(pe, ("clamped-plate", m, n, None), phi_fit)
+    assert fit.second is None or fit.second[0] != m or fit.second == (m, n), fit
 
 
 def test_two_mode_fit_is_the_best_mix_evaluated_one_at_a_time():
