@@ -1144,6 +1144,14 @@ def _rim_is_nodal(sand, floor: float, line_level: float, details: dict):
 #: circle of a clamped membrane / clamped or simply supported plate for m <= 8, n <= 6 is at
 #: 0.889 / 0.880 / 0.901 a (physics.py), plus a margin for the ridge's width and tilt.
 CLAMPED_MAX_CIRCLE_OVER_A = 0.935
+#: Beyond this radius, with no sand against the rim (rim_probability < 0.5), a faint ridge is
+#: kept as a circle: only a free edge has interior circles out here (the nodal-rim models' stop
+#: at 0.90 a), and there the amplitude just outside the circle is the plate's largest, so grains
+#: are thrown off and the line is thin (the independent renderer's free plates: the (5, 3)'s
+#: circle at 0.934 a held a third of the inner circles' sand and was dropped as a ripple, giving
+#: a clamped plate's (5, 2) at 0.97). Measured: quick +1, fresh2 +1 (a (4, 0) at 0.93 became
+#: the right (4, 2)), independent renderer +1; no set lost an answer.
+FREE_EDGE_FAINT_FROM_OVER_A = 0.88
 
 
 def centre_bolt_radius(polar: Polar, r_in_over_a: float = 0.0, *, min_over_a: float = 0.035,
@@ -1503,7 +1511,9 @@ def measure(sand, center_px, radius_px, *, max_m: int = MAX_M, rng=None,
         c.sand_probability = circle_sand_probability(c.peak_over_line, c.mask_fraction)
         # (Powder on the antinodes: the circles are the valleys between mounds, no grains to
         # look for.)
-        if sand.particles != "antinodes" and c.sand_probability < min_sand_probability:
+        if sand.particles != "antinodes" and c.sand_probability < min_sand_probability \
+                and not (c.radius_over_a >= FREE_EDGE_FAINT_FROM_OVER_A
+                         and (details.get("rim_probability") or 0.0) < 0.5):
             faint.append(c.radius_over_a)
             continue                    # a faint ripple all round: the plate's, not sand
         if c.coverage < min_circle_coverage or c.radius_over_a >= 0.965 or \

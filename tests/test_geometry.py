@@ -528,3 +528,34 @@ def test_rendered_photos(i):
     assert np.all(err < 0.006), err
     assert max(_angle_errors(g.diameter_angles_deg, truth["diameter_angles_deg"])) < 1.5
     assert g.rim_is_nodal is truth["mode"]["rim_is_nodal"]
+
+
+def _faded_outer_band(model, m, n, fade, *, seed=2):
+    """A top view whose sand beyond 0.88 a is faded to (1 - fade) of its contrast: the thin
+    outer line of a free edge, where the amplitude throws grains off."""
+    img, c, R, _ = sand_top_view(model, m, n, 12.0, size=480, n_grains=30000, noise=3.0, seed=seed)
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    band = (np.hypot(xx - c[0], yy - c[1]) / R > 0.88)
+    out = img.astype(float)
+    out[band] = 45.0 + (out[band] - 45.0) * (1.0 - fade)       # 45: the test bed's plate level
+    return out.astype(np.uint8), c, R
+
+
+@pytest.mark.parametrize("fade", [0.7, 0.8])
+def test_a_free_edges_faint_outer_circle_is_kept(fade):
+    from chladni_vision import physics
+
+    img, c, R = _faded_outer_band("free-plate", 5, 3, fade)
+    g = measure(segment(img, c, R), c, R)
+    truth = physics.get_mode("free-plate", 5, 3).circle_radii_over_a
+    got = [ci.radius_over_a for ci in g.circles]
+    assert len(got) == len(truth), (got, g.details.get("faint_circles_over_a"))
+    assert np.max(np.abs(np.subtract(got, truth))) < 0.005
+
+
+def test_sand_against_a_nodal_rim_is_still_no_circle():
+    from chladni_vision import physics
+
+    img, c, R = _faded_outer_band("clamped-plate", 5, 2, 0.7)
+    g = measure(segment(img, c, R), c, R)
+    assert len(g.circles) == len(physics.get_mode("clamped-plate", 5, 2).circle_radii_over_a)
