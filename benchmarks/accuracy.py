@@ -82,6 +82,9 @@ SUITES = {
     # and fresh3 (seeds 1002-1006), unseen, for the final check after fresh2 was used to choose.
     "dev2": _redraw(1012, count=60, superpos_count=24),
     "fresh3": _redraw(1002),
+    # Session six: fresh3 was read photo by photo while comparing changes, so fresh4 (seeds
+    # 1022-1026) is the unseen set, run once at the end.
+    "fresh4": _redraw(1022),
     "tiny": [(r, {"limit": 1, "image_size": [640, 480]}) for r in
              ("bench_grid", "bench_easy", "bench_rim", "bench_bolted")],
 }
@@ -94,7 +97,8 @@ SUITE_HELP = {
     "fresh": "the same groups with seeds never tuned on (~180 photos): a final check",
     "fresh2": "seeds 992-996 (~180 photos), unseen: the final check since fresh was read",
     "dev2": "a second development set, seeds 1012-1016",
-    "fresh3": "unseen set for the final check (seeds 1002-1006): never tune on it",
+    "fresh3": "seeds 1002-1006 (~180 photos): unseen until session six compared changes on it",
+    "fresh4": "unseen set for the final check (seeds 1022-1026): never tune on it",
     "dev": "a larger development set (~260 photos, seeds 982-986): tune here",
     "tiny": "4 small photos: a smoke test of the benchmark itself",
 }

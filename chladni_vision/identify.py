@@ -131,6 +131,11 @@ PATTERN_WEIGHT = 0.0
 #: flagged gain >= 0.086; 0.07 keeps a margin on both sides (real plates fit their ideal model
 #: less well than renders do).
 TWO_MODE_GAIN = 0.07
+#: The two-mode check runs only below this pattern score: a pattern that one mode already
+#: explains this well leaves a pair little to add (on 1109 single modes and 104 superpositions
+#: of six benchmark sets, the 125 single modes at >= 0.8 gained <= 0.013, and no superposition
+#: at >= 0.8 was flagged), and a clean photo is spared the check's ~10 ms.
+TWO_MODE_CHECK_BELOW = 0.8
 
 #: Confidence factor per predicted interior circle (within MISSED_RANGE_OVER_A) that no measured
 #: circle matched, and per strong measured circle that the mode leaves unexplained.
@@ -984,7 +989,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     if meas.angular_purity is not None and best_m >= 1 and min_angular_purity > 0:
         fit *= 0.5 + 0.5 * min(1.0, max(0.0, meas.angular_purity / min_angular_purity))
     two = None
-    if two_mode is not None:
+    if two_mode is not None and not (pattern_score is not None and pattern_score >= TWO_MODE_CHECK_BELOW):
         two = two_mode((best_model, best_m, best_n, tab.hub[best_i]), pattern_phi)
         # A second mode that explains part of the sand: the closer to the threshold, the less
         # the single label is worth (x0.5 at the threshold, then not_a_single_mode below).

@@ -406,6 +406,25 @@ def test_two_modes_explaining_the_sand_better_is_not_a_single_mode():
     assert pair.m is None and pair.confidence <= 0.1 and pair.alternatives[0]["m"] == 2
 
 
+@pytest.mark.parametrize("score,asked", [(0.79, True), (0.81, False)])
+def test_two_mode_check_only_below_a_clear_single_mode(score, asked):
+    """A pattern one mode explains at >= TWO_MODE_CHECK_BELOW is not checked for a second one."""
+    from chladni_vision.identify import TWO_MODE_CHECK_BELOW
+    from chladni_vision.verify import TwoModeFit
+
+    assert 0.79 < TWO_MODE_CHECK_BELOW < 0.81
+    _, meas = _measure("clamped-plate", 2, 2, np.random.default_rng(5))
+    seen = []
+
+    def check(hyp, phi_deg):
+        seen.append(hyp)
+        return TwoModeFit(score, score, None, 0.3, 0.0, 40.0)
+
+    res = identify(meas, verifier=lambda hyps: [(score, 10.0) for _ in hyps], two_mode=check)
+    assert res and bool(seen) == asked
+    assert (res.details()["two_mode"] is not None) == asked
+
+
 @pytest.mark.parametrize("model,m,n", [("free-plate", 6, 3), ("centre-held-plate", 5, 4), ("clamped-plate", 3, 2)])
 def test_rim_band_is_read_both_ways(model, m, n):
     """Geometry may take a ridge beyond ~0.935 a for the rim's sand band (and call the rim
