@@ -125,14 +125,16 @@ class _Task:
     camera_sha1: str | None
     overlay: str | None  # where to write the overlay PNG, or None
     analyse_fn: object = None
+    models: tuple | None = None   # the candidate models (None: every circular one)
 
 
 #: The analysis used when none is given (None: chladni_vision.pipeline); a hook for tests.
 _default_analyse = None
 
 
-def analyse_photo(path, rig=None, camera=None, *, overlay=None, analyse_fn=None):
+def analyse_photo(path, rig=None, camera=None, *, overlay=None, analyse_fn=None, models=None):
     """(Result, overlay_error or None) for one photo; writes ``overlay`` (a PNG path) when given.
+    ``models``: the candidate models (physics.CIRCULAR_MODELS names; None: all of them).
 
     With the default analysis the overlay is drawn from the pipeline's own stages (no second
     decode). Raises ChladniError for unreadable or invalid inputs, like ``analyse()``; a
@@ -143,10 +145,11 @@ def analyse_photo(path, rig=None, camera=None, *, overlay=None, analyse_fn=None)
     if fn is None:
         from .pipeline import run_stages
 
-        stages = run_stages(path, rig, camera)
+        stages = run_stages(path, rig, camera, models=models)
         res = stages.result
     else:
-        res = fn(path, rig=rig, camera=camera)
+        res = fn(path, rig=rig, camera=camera) if models is None \
+            else fn(path, rig=rig, camera=camera, models=models)
     overlay_error = None
     if overlay and _wants_overlay(res.status):
         try:
@@ -192,7 +195,7 @@ def analyse_one(task: _Task) -> dict:
     t0, cpu0 = time.perf_counter(), time.process_time()
     batch = {"v": _FORMAT_VERSION, "size_bytes": None, "sha1": None,
              "rig": task.rig, "rig_sha1": task.rig_sha1, "camera": task.camera, "camera_sha1": task.camera_sha1,
-             "overlay": None}
+             "overlay": None, "models": None if task.models is None else list(task.models)}
     try:
         batch["size_bytes"] = os.stat(task.path).st_size
         batch["sha1"] = sha1_file(task.path)
@@ -202,7 +205,7 @@ def analyse_one(task: _Task) -> dict:
         overlay_error = None
         try:
             res, overlay_error = analyse_photo(task.path, task.rig, task.camera, overlay=task.overlay,
-                                               analyse_fn=task.analyse_fn)
+                                               analyse_fn=task.analyse_fn, models=task.models)
         except ChladniError as exc:
             res = Result.failure(exc.status, str(exc) if exc.path else f"{task.path}: {exc}")
         except MemoryError:
@@ -492,7 +495,7 @@ def _mp_context(preload: bool = True):
 
 
 def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=None, report=None,
-              workers: int | None = None, progress=None, analyse_fn=None) -> BatchSummary:
+              workers: int | None = None, progress=None, analyse_fn=None, models=None) -> BatchSummary:
     """Analyse every photo of ``source`` (a folder, searched recursively, or a list of photo paths).
 
     out_csv: the CSV to write (atomically); jsonl: the JSONL of full results (default
@@ -502,7 +505,9 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
     number of cores; 1 runs in this process); progress: None (auto: a bar on a terminal,
     lines otherwise), False (silent) or a callable ``(done, total, row)``, first called with
     row None and done = the rows kept from a previous run; analyse_fn: the analysis (default
-    ``chladni_vision.analyse``; a module-level function for workers > 1).
+    ``chladni_vision.analyse``; a module-level function for workers > 1); models: the
+    candidate models for every photo (physics.CIRCULAR_MODELS names; None: all of them; rows
+    of a previous run with other models are analysed again).
 
     Worker processes are started with forkserver (spawn where there is none): in a script,
     call run_batch under ``if __name__ == "__main__":``, as for any multiprocessing code.
@@ -510,6 +515,7 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
     Raises InputError for a missing folder, no photos, or an output that is an input.
     A bad photo is a row with its status, never an exception.
     """
+    models = check_models(models)
     t0 = time.monotonic()
     unlisted: list[tuple[Path, str]] = []  # sub-folders that could not be listed: a row each
     out_csv = Path(out_csv)
@@ -586,11 +592,11 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
         for p, rel, r, c in plan:
             overlay = None if overlays is None else str(overlays / (rel + OVERLAY_SUFFIX))
             prev = previous.get(rel)
-            if prev is not None and _still_valid(prev, p, r, c, overlay, sha_of):
+            if prev is not None and _still_valid(prev, p, r, c, overlay, sha_of, models):
                 rows[rel] = prev
                 continue
             tasks.append(_Task(str(p), rel, None if r is None else str(r), sha_of(r),
-                               None if c is None else str(c), sha_of(c), overlay, analyse_fn))
+                               None if c is None else str(c), sha_of(c), overlay, analyse_fn, models))
         resumed = len(rows)
         order = [rel for _, rel, _, _ in plan]
         for folder, why in unlisted:
@@ -660,9 +666,20 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
     return summary
 
 
-def _still_valid(prev: dict, photo: Path, rig, camera, overlay, sha_of) -> bool:
+def check_models(models) -> tuple | None:
+    """``models`` as physics.check_circular_models gives them; None stays None (every model)."""
+    if models is None:
+        return None
+    from .physics import check_circular_models
+
+    return check_circular_models(models)
+
+
+def _still_valid(prev: dict, photo: Path, rig, camera, overlay, sha_of, models=None) -> bool:
     b = prev.get("batch") or {}
     if prev.get("status") in RETRY_STATUSES or b.get("sha1") is None:
+        return False
+    if b.get("models") != (None if models is None else list(models)):
         return False
     try:
         if os.stat(photo).st_size != b.get("size_bytes"):
@@ -756,4 +773,5 @@ def _failure_row(t: _Task, status: str, fault: str) -> dict:
     res = Result.failure(status, f"{t.path}: {fault}", file=t.rel)
     return {**res.to_dict(), "batch": {"v": _FORMAT_VERSION, "size_bytes": None, "sha1": None, "rig": t.rig,
                                        "rig_sha1": t.rig_sha1, "camera": t.camera,
-                                       "camera_sha1": t.camera_sha1, "overlay": None, "seconds": None}}
+                                       "camera_sha1": t.camera_sha1, "overlay": None, "seconds": None,
+                                       "models": None if t.models is None else list(t.models)}}

@@ -828,10 +828,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     the confidence.
     """
     meas = measurement if isinstance(measurement, Measurement) else Measurement.from_geometry(measurement)
-    models = tuple(models)
-    for mo in models:
-        if mo not in CIRCULAR_MODELS:
-            raise ValueError(f"models: unknown circular model {mo!r}")
+    models = physics.check_circular_models(models)
     if not models:
         raise ValueError("models: at least one model is needed")
     prior = dict(DEFAULT_MODEL_PRIOR)

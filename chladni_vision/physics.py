@@ -97,6 +97,18 @@ def _check_model(model: str, *, circular: bool = True) -> None:
         raise ValueError(f"model: unknown model {model!r}; expected one of {', '.join(allowed)}")
 
 
+def check_circular_models(models) -> tuple:
+    """``models`` as a tuple of circular model names without repeats; ValueError naming the
+    parameter and the first unknown name (or an empty list)."""
+    models = tuple(dict.fromkeys(models))
+    for mo in models:
+        if mo not in CIRCULAR_MODELS:
+            raise ValueError(f"models: unknown circular model {mo!r}; expected some of {', '.join(CIRCULAR_MODELS)}")
+    if not models:
+        raise ValueError("models: empty; give at least one circular model")
+    return models
+
+
 def _check_nu(nu) -> float:
     nu = float(nu)
     if not (-1.0 < nu < 0.5):

@@ -468,3 +468,34 @@ def test_summary_says_when_the_rigs_markers_were_not_used(tmp_path):
     rows[1]["details"] = {"rectify": {}}  # a rig with only a plate: the rim is the plan, nothing to say
     s = BatchSummary(rows, tmp_path / "r.csv", tmp_path / "r.jsonl")
     assert "markers were not used" not in s.table() and s.to_dict()["markers_not_used"] == 0
+
+
+def model_analyse(path, rig=None, camera=None, models=None):
+    """fake_analyse that answers in the first of the candidate models it is given."""
+    res = fake_analyse(path, rig, camera)
+    if res and models:
+        res.model = models[0]
+    return res
+
+
+def test_batch_models_reach_every_photo_and_a_change_reanalyses(folder, tmp_path):
+    out = tmp_path / "r.csv"
+    s1 = B.run_batch(folder, out, workers=1, progress=False, analyse_fn=model_analyse,
+                     models=["free-plate", "centre-held-plate"])
+    ok = [r for r in s1.rows if r["status"] == "ok"]
+    assert ok and all(r["model"] == "free-plate" for r in ok)
+    assert all(r["batch"]["models"] == ["free-plate", "centre-held-plate"] for r in s1.rows if r.get("batch", {}).get("sha1"))
+    s2 = B.run_batch(folder, out, workers=1, progress=False, analyse_fn=model_analyse,
+                     models=["free-plate", "centre-held-plate"])
+    assert s2.resumed == 6 and s2.analysed == 0
+    # Other candidates: no row of the first run stands for them.
+    s3 = B.run_batch(folder, out, workers=1, progress=False, analyse_fn=model_analyse)
+    assert s3.analysed == 6 and s3.resumed == 0
+    assert all(r["model"] == "clamped-membrane" for r in s3.rows if r["status"] == "ok")
+
+
+def test_batch_unknown_model_names_the_parameter(folder, tmp_path):
+    with pytest.raises(ValueError, match="models: unknown circular model 'plate'"):
+        B.run_batch(folder, tmp_path / "r.csv", workers=1, progress=False, analyse_fn=model_analyse,
+                    models=["plate"])
+    assert not (tmp_path / "r.csv").exists()

@@ -207,3 +207,27 @@ def test_analyse_refuses_an_overlay_it_cannot_encode_before_the_work(monkeypatch
     err = capsys.readouterr().err.strip()
     assert "o.pngx" in err and "--overlay must end in" in err and err.count("\n") == 0
     assert not called and not out.exists()
+
+
+def test_analyse_model_option_restricts_the_answer(capsys):
+    """A clamped membrane's (2,3) and a simply supported plate's (2,2) share their radii within
+    1 %: told the rig is a plate, the answer is the plate's mode (same counts)."""
+    from pathlib import Path
+
+    sample = Path(__file__).resolve().parents[1] / "samples" / "clean.jpg"
+    rig = sample.with_name("clean.rig.json")
+    assert cli.main(["analyse", str(sample), "--rig", str(rig), "--json"]) == 0
+    free = json.loads(capsys.readouterr().out)
+    assert cli.main(["analyse", str(sample), "--rig", str(rig), "--json",
+                     "--model", "simply-supported-plate", "--model", "clamped-plate"]) == 0
+    told = json.loads(capsys.readouterr().out)
+    assert free["model"] == "clamped-membrane" and (free["m"], free["n"]) == (2, 3)
+    assert told["model"] == "simply-supported-plate" and (told["m"], told["n"]) == (2, 2)
+    assert (told["nodal_diameters"], told["nodal_circles"]) == (free["nodal_diameters"], free["nodal_circles"])
+
+
+def test_analyse_unknown_model_is_a_usage_error(photo, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["analyse", str(photo), "--model", "plate"])
+    assert e.value.code == 2
+    assert "--model" in capsys.readouterr().err

@@ -31,3 +31,16 @@ def check_output(path, flag: str, *, folder: bool = False) -> None:
         raise InputError(f"{flag}: cannot make a folder under the file {a}", p)
     if not os.access(a, os.W_OK | os.X_OK):
         raise InputError(f"{flag}: the folder {a} is not writable", p)
+
+
+def add_model_option(p) -> None:
+    """``--model NAME`` (repeatable) for analyse and batch: the candidate models, when the rig
+    is known (a drum is a membrane; a plate bolted at its centre is centre-held). Radii alone
+    cannot tell some models apart (a clamped membrane's and a simply supported plate's lie
+    within 1 %), so the user's word is worth more than the fit there."""
+    from .modes import MODEL_NAMES
+
+    circular = MODEL_NAMES[:-1]
+    p.add_argument("--model", action="append", choices=circular, metavar="MODEL",
+                   help="restrict the answer to this model (repeatable; default: all of "
+                        + ", ".join(circular) + ")")

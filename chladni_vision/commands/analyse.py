@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import check_output
+from . import add_model_option, check_output
 from ..errors import EXIT_NO_MODE, EXIT_OK, EXIT_USAGE, ChladniError, InputError
 
 EPILOG = """\
@@ -38,6 +38,7 @@ def register(sub, common) -> None:
     p.add_argument("--camera", metavar="CAMERA", help="camera file (camera.json or OpenCV YAML)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout (docs/formats.md)")
     p.add_argument("--overlay", metavar="OUT.png", help="write a picture of what was found")
+    add_model_option(p)
     p.set_defaults(func=run)
 
 
@@ -81,7 +82,7 @@ def run(args) -> int:
 
         result, overlay_error = analyse_photo(str(photo), rig and str(rig), camera and str(camera),
                                               overlay=args.overlay,
-                                              analyse_fn=_analyse)
+                                              analyse_fn=_analyse, models=args.model)
     except ChladniError as exc:
         _name_the_file(exc, photo)
         if args.json:

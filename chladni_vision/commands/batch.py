@@ -6,7 +6,7 @@ import json
 import os
 import sys
 
-from . import check_output
+from . import add_model_option, check_output
 from ..errors import InputError
 
 EPILOG = """\
@@ -40,6 +40,7 @@ def register(sub, common) -> None:
     p.add_argument("--overlays", metavar="DIR", help="write <file>.overlay.png per photo into DIR")
     p.add_argument("--report", metavar="report.html", help="write a self-contained HTML report")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    add_model_option(p)
     p.set_defaults(func=run)
 
 
@@ -87,7 +88,7 @@ def run(args) -> int:
     check_output(args.overlays, "--overlays", folder=True)
     summary = run_batch(source, args.out, rig=args.rig, camera=args.camera, jsonl=args.jsonl,
                         overlays=args.overlays, report=args.report, workers=args.workers,
-                        progress=False if args.quiet else None)
+                        progress=False if args.quiet else None, models=args.model)
     if args.json:
         print(json.dumps(summary.to_dict()))
     elif not args.quiet:
