@@ -318,6 +318,17 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         if sand_c is not None and (colour_wins(sand_c) or not st.sand):
             st.sand, seg_image = sand_c, top_c
             tm["colour"] = True
+    retried = False
+    if not st.sand and isinstance((st.sand.details or {}).get("sand_brighter"), bool):
+        # No contrast on the side segmentation took for the sand: the other side may hold it.
+        # Powder over most of the plate with its nodal lines bare shows no excess over a
+        # background that is itself powder, and the bare lines are then the contrast; or the
+        # brightness call was wrong. Read the other brightness, as the sand.
+        other = segment(seg_image, st.top.center_px, st.top.radius_px,
+                        sand_brighter=not st.sand.details["sand_brighter"])
+        if other:
+            first_reason = st.sand.reason
+            st.sand, retried = other, True
     lap("segment", t0)
     res.particles = getattr(st.sand, "particles", None)
     res.details["segment"] = {"coverage": _round(getattr(st.sand, "coverage", None), 4)}
@@ -375,6 +386,14 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     st.measurement, st.identification = reading.measurement, reading.identification
     res.particles = st.sand.particles
     geom = st.geometry
+    if retried:
+        res.details["segment"]["brightness_retry"] = True
+        # The other side must show nodal lines of its own: a blank plate's shading or rim
+        # shadow passes segmentation too, and with no line the answer would be a fundamental
+        # read from the rim alone.
+        if not (geom and (getattr(geom, "circles", None) or getattr(geom, "diameters", None))):
+            res.details["segment"]["brightness_retry"] = "no lines"
+            return finish(R.STATUS_NO_PATTERN, first_reason or "no sand pattern was found on the plate")
     _concentric_rim(st, res)      # rim-only: the plate centre from the nodal circles
     _fill_geometry(res, geom)
     if not geom:
@@ -396,6 +415,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     # The reported confidence is the fitted model's P(right | evidence) (confidence.py); a
     # reading that is no clean mode keeps identify's "don't trust" guess confidence (<= 0.1).
     p_right = C.predict(ev)
+    if retried:     # a second guess at the brightness: as sure as such guesses were measured
+        p_right = min(p_right, BRIGHTNESS_RETRY_CONFIDENCE)
     res.confidence = round(p_right if ident else min(float(ident.confidence), p_right), 4)
     res.details["confidence"] = {"p_right": round(p_right, 4), "features": C.features(ev, C.load_model()["features"]),
                                  "evidence": ev}
@@ -590,6 +611,11 @@ def _other_sand(sand, image, top):
     return other if other else replace(sand, particles=_OTHER[sand.particles])
 
 
+#: Confidence ceiling of an answer read after the brightness retry (the sand taken as the other
+#: side of the plate's level when the first side showed no contrast): measured 3 right of 7
+#: answered on dev2, held-out and the independent renderer (a heavy sand whose brightness was
+#: misjudged, powder covering a plate with its nodal lines bare), too few to fit a probability.
+BRIGHTNESS_RETRY_CONFIDENCE = 0.5
 #: Nodal lines thinner than this (segment's details["width_over_a"], twice the median half
 #: width of the sand) are lines, never powder mounds (which fill much of the gap between two
 #: nodal lines: >= 0.04 a on every powder render measured): no second reading for them.

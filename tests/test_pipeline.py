@@ -319,3 +319,32 @@ def test_smooth_sand_diameters_are_not_glare(m, seed):
     assert (res.m, res.n) == (m, 0)
     d = np.asarray(res.diameter_angles_deg)[:, None] - np.asarray(rend.truth["diameter_angles_deg"])[None, :]
     assert np.abs((d + 90.0) % 180.0 - 90.0).min(axis=0).max() < 1.0
+
+
+def test_no_contrast_on_one_side_reads_the_other_brightness_with_a_capped_confidence(monkeypatch):
+    """Segmentation that finds no contrast on the side it took for the sand (powder covering a
+    plate with its nodal lines bare, or a misjudged brightness) is read once more with the other
+    brightness; the answer is a second guess, its confidence at most BRIGHTNESS_RETRY_CONFIDENCE."""
+    import chladni_vision.segment as S
+    from chladni_vision import pipeline as P
+    from sandbed import sand_top_view
+
+    img, c, R, truth = sand_top_view("clamped-plate", 3, 1, 20.0, size=520, n_grains=30000, seed=4)
+    real = S.segment
+    calls = []
+
+    def first_side_blank(image, center_px, radius_px, **kw):
+        calls.append(kw.get("sand_brighter"))
+        if kw.get("sand_brighter") is None:      # the first reading: "brighter sand", no contrast
+            out = real(image, center_px, radius_px, **kw)
+            H, W = image.shape[:2]
+            return S._empty(H, W, out.plate_mask, "no sand found on the plate (no contrast above the noise)",
+                            {**out.details, "sand_brighter": False})
+        return real(image, center_px, radius_px, **kw)
+
+    monkeypatch.setattr(S, "segment", first_side_blank)
+    res = P.run_stages(img).result
+    assert calls[:2] == [None, True]
+    assert res.details["segment"].get("brightness_retry") is True
+    assert res.status == "ok" and (res.m, res.nodal_circles) == (3, len(truth["circles"]))
+    assert 0.0 < res.confidence <= P.BRIGHTNESS_RETRY_CONFIDENCE
