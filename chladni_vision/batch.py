@@ -195,7 +195,7 @@ def analyse_one(task: _Task) -> dict:
     t0, cpu0 = time.perf_counter(), time.process_time()
     batch = {"v": _FORMAT_VERSION, "size_bytes": None, "sha1": None,
              "rig": task.rig, "rig_sha1": task.rig_sha1, "camera": task.camera, "camera_sha1": task.camera_sha1,
-             "overlay": None, "models": None if task.models is None else list(task.models)}
+             "overlay": None, "models": _models_field(task.models)}
     try:
         batch["size_bytes"] = os.stat(task.path).st_size
         batch["sha1"] = sha1_file(task.path)
@@ -515,7 +515,10 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
     Raises InputError for a missing folder, no photos, or an output that is an input.
     A bad photo is a row with its status, never an exception.
     """
-    models = check_models(models)
+    if models is not None:
+        from .physics import check_circular_models
+
+        models = check_circular_models(models)
     t0 = time.monotonic()
     unlisted: list[tuple[Path, str]] = []  # sub-folders that could not be listed: a row each
     out_csv = Path(out_csv)
@@ -666,20 +669,16 @@ def run_batch(source, out_csv, *, rig=None, camera=None, jsonl=None, overlays=No
     return summary
 
 
-def check_models(models) -> tuple | None:
-    """``models`` as physics.check_circular_models gives them; None stays None (every model)."""
-    if models is None:
-        return None
-    from .physics import check_circular_models
-
-    return check_circular_models(models)
+def _models_field(models) -> list | None:
+    """The candidate models as a row's batch block records them (JSON: a list, or null)."""
+    return None if models is None else list(models)
 
 
 def _still_valid(prev: dict, photo: Path, rig, camera, overlay, sha_of, models=None) -> bool:
     b = prev.get("batch") or {}
     if prev.get("status") in RETRY_STATUSES or b.get("sha1") is None:
         return False
-    if b.get("models") != (None if models is None else list(models)):
+    if b.get("models") != _models_field(models):
         return False
     try:
         if os.stat(photo).st_size != b.get("size_bytes"):
@@ -774,4 +773,4 @@ def _failure_row(t: _Task, status: str, fault: str) -> dict:
     return {**res.to_dict(), "batch": {"v": _FORMAT_VERSION, "size_bytes": None, "sha1": None, "rig": t.rig,
                                        "rig_sha1": t.rig_sha1, "camera": t.camera,
                                        "camera_sha1": t.camera_sha1, "overlay": None, "seconds": None,
-                                       "models": None if t.models is None else list(t.models)}}
+                                       "models": _models_field(t.models)}}

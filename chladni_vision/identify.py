@@ -829,8 +829,6 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     """
     meas = measurement if isinstance(measurement, Measurement) else Measurement.from_geometry(measurement)
     models = physics.check_circular_models(models)
-    if not models:
-        raise ValueError("models: at least one model is needed")
     prior = dict(DEFAULT_MODEL_PRIOR)
     if model_prior:
         prior.update({str(k): float(v) for k, v in model_prior.items()})

@@ -190,13 +190,13 @@ def _neighbour_fields(model, m1, n1, hub, nu, n_phi, n_full, step, r_bytes, th_b
     r, th = np.frombuffer(r_bytes), np.frombuffer(th_bytes)
     sel = (r >= R_MIN) & (r <= R_MAX)
     groups = []         # (m2, n2, [phi2, ...]) in the order the candidates are tried
-    for m2 in (m1 - 1, m1, m1 + 1):
+    # Not m1 itself: (m1, n1 +- 1) is never near one frequency with (m1, n1) (a family's radial
+    # roots lie ~pi apart), so no drive excites both, while the pair imitates a single mode's
+    # lines shifted off the exact radii (sand heaping to one side of a nodal circle); the
+    # degenerate partner (m1, n1) is two_mode_fit's own candidate.
+    for m2 in (m1 - 1, m1 + 1):
         for n2 in (n1 - 1, n1, n1 + 1):
-            # Same m, another n: never near one frequency (a family's radial roots lie ~pi
-            # apart), so no drive excites both, while the pair imitates a single mode's lines
-            # shifted off the exact radii (sand heaping to one side of a nodal circle).
-            if m2 < 0 or (m2 == m1 and n2 != n1) or (m2, n2) == (m1, n1) \
-                    or not _has_mode(model, m2, n2, hub, nu):
+            if m2 < 0 or not _has_mode(model, m2, n2, hub, nu):
                 continue
             groups.append((m2, n2, [0.0] if m2 == 0 else [k * 360.0 / m2 / n_phi for k in range(n_phi)]))
     cand = [(m2, n2, p) for m2, n2, phis in groups for p in phis]
