@@ -57,6 +57,16 @@ SHARED_M1_MODELS = ("free-plate", "centre-held-plate")
 #: Centre-held variants averaged over: point support (None) and clamped hubs of radius b/a.
 DEFAULT_HUB_RATIOS = (None, 0.02, 0.05, 0.1)
 
+#: Radius uncertainty floor (over a) of a nodal circle read from powder (the bare band between
+#: two mounds) instead of radius_floor_over_a. Powder follows |w| smoothly: the band is wide and
+#: its middle shifts toward the weaker of the two mounds beside it, so the node is located ~10x
+#: less precisely than a heavy-sand line (right answers on six benchmark sets: median error
+#: 0.0077 a, 90th percentile 0.020 a; heavy sand 0.0008 a, 0.0035 a). With the heavy-sand floor
+#: a chance 0.02 a shift of one circle outvoted the angular evidence (a centre-held (0, 3) read
+#: as a free plate's (1, 3)). Measured: 78 -> 84 of 170 powder photos right; 1109 single modes
+#: +4 in all; the independent renderer unchanged.
+POWDER_RADIUS_FLOOR_OVER_A = 0.018
+
 #: The clamp-ring detector's hit and false-alarm rates (measured on renders, ring.py).
 RING_HIT, RING_FALSE = 0.92, 0.04
 
@@ -813,11 +823,11 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     models: candidate model names (physics.CIRCULAR_MODELS); max_m, max_n: ladder size (n in
     each model's convention); nu: Poisson ratio of the plates; hub_ratios: centre-held variants
     (None = point support); model_prior: {model: weight}; radius_floor_over_a: uncertainty added
-    in quadrature to each measured radius (model error, plate imperfection); m_sharpness: how
-    strongly a difference of m_scores counts (P ~ exp(m_sharpness * score)); m_floor: evidence
-    floor (relative to the best m) so that no m is ruled out. A pattern is
-    ``not_a_single_mode`` when the best hypothesis still leaves a radius more than ``max_z`` sigma off, leaves two strong circles
-    unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity``, or when a powder
+    in quadrature to each measured radius (model error, plate imperfection; a powder reading's
+    is at least POWDER_RADIUS_FLOOR_OVER_A); m_sharpness: how strongly a difference of m_scores
+    counts (P ~ exp(m_sharpness * score)); m_floor: evidence floor (relative to the best m) so
+    that no m is ruled out. A pattern is ``not_a_single_mode`` when the best hypothesis still
+    leaves a radius more than ``max_z`` sigma off, leaves two strong circles unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity``, or when a powder
     reading's angular purity is below ``min_angular_purity``; for heavy sand a low purity only
     lowers the confidence (x0.5 at purity 0).
 
@@ -846,7 +856,10 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     kmax = tab.radii.shape[1]
     r = meas.radii_over_a
     J = len(r)
-    sigma = np.sqrt(meas.radii_std_over_a ** 2 + radius_floor_over_a ** 2)     # (J,)
+    floor = radius_floor_over_a
+    if meas.particles == "antinodes":
+        floor = max(floor, POWDER_RADIUS_FLOOR_OVER_A)
+    sigma = np.sqrt(meas.radii_std_over_a ** 2 + floor ** 2)     # (J,)
     pred = tab.radii                                                           # (H, K)
     valid = ~np.isnan(pred)
     pdet = _p_detect(np.nan_to_num(pred, nan=0.5))
@@ -919,6 +932,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     pr = pred[best_i, :k_real]
     res = [r[j] - pr[k] for j, k in matched]
     zs = [abs(res[i]) / sigma[j] for i, (j, _) in enumerate(matched)]
+    # (radii_vouch asks for circles as close as heavy-sand lines: its z at the plain floor)
+    sigma_lines = np.sqrt(meas.radii_std_over_a ** 2 + radius_floor_over_a ** 2)
+    zs_lines = [abs(res[i]) / sigma_lines[j] for i, (j, _) in enumerate(matched)]
     alts, seen = [], {(best_model, best_m, best_n)}
     for g in np.argsort(-p_group):
         i = int(np.nonzero(tab.group == g)[0][0])
@@ -1074,7 +1090,7 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     # confidence, as for heavy sand.
     if (meas.particles == "antinodes" and meas.angular_purity is not None and best_m >= 1
             and meas.angular_purity < min_angular_purity
-            and not radii_vouch(len(pr), len(matched), missed, zs, p_label)):
+            and not radii_vouch(len(pr), len(matched), missed, zs_lines, p_label)):
         why.append(f"the powder's angular profile is not a single harmonic (purity {meas.angular_purity:.2f})")
     ell = meas.ellipticity[strong]
     if ell.size and ell.max() > max_ellipticity:

@@ -694,7 +694,7 @@ def test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident():
     rim-band ridge at 0.94 a. The free membrane's (6, 4) has the same inner radius ratios and
     an outer circle at 0.912 a: every radius fits within 3 sigma, but 0.016 a RMS off, far
     beyond heavy sand's ~0.001 a. The label stays (the posterior ranks it first), the
-    confidence says it fits badly; a powder reading (imprecise midlines) keeps it."""
+    confidence says it fits badly; a powder reading (imprecise midlines) keeps it unpenalised."""
     scores = {k: 0.1 for k in range(13)}
     scores.update({0: 0.0, 3: 0.55, 6: 0.8, 12: 0.42})
 
@@ -709,7 +709,9 @@ def test_a_misread_plate_scale_that_another_mode_absorbs_is_not_confident():
     assert idf.residual_over_a == pytest.approx(0.0163, abs=0.001)
     assert idf.label_posterior > 0.95 and idf.confidence < 0.35
     powder = identify(meas(misread, particles="antinodes"))
-    assert (powder.model, powder.m, powder.n) == ("free-membrane", 6, 4) and powder.confidence > 0.9
+    # (powder's posterior is broader, its radii being imprecise: no misfit factor on top)
+    assert (powder.model, powder.m, powder.n) == ("free-membrane", 6, 4)
+    assert powder.evidence["fit_factor"] == 1.0 and powder.confidence > 0.6
     # the same mode measured where it is: full confidence
     ok = identify(meas(np.array(physics.get_mode("free-membrane", 6, 4).circle_radii_over_a), band=(), rim=0.1))
     assert (ok.model, ok.m, ok.n) == ("free-membrane", 6, 4) and ok.residual_over_a < 0.001
@@ -770,6 +772,24 @@ def test_a_lopsided_powder_m1_reading_is_not_confident_and_others_are_not_touche
     assert Measurement.from_geometry(geom).point_symmetry == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(ValueError, match="point_symmetry"):
         Measurement(m_scores={1: 1}, point_symmetry=1.5)
+
+
+def test_powder_radii_are_trusted_less_than_heavy_sand_lines():
+    """fresh2 easy0024: a centre-held (0, 3) in powder, its inner bare band 0.021 a inside the
+    node (0.363 a), which a free plate's (1, 3) (0.351 a) fitted better at heavy sand's radius
+    floor, against angular evidence for m = 0. Powder locates a node to ~0.02 a."""
+    from chladni_vision.identify import POWDER_RADIUS_FLOOR_OVER_A
+
+    scores = {0: 0.27, 1: 0.20, 2: 0.16, 3: 0.10, 4: 0.03, 5: 0.07, 6: 0.05}
+    radii = [0.342, 0.658, 0.901]          # truth: 0.363, 0.649, 0.908
+    kw = dict(m_scores=scores, radii_over_a=radii, radii_std_over_a=[0.004] * 3,
+              coverage=[0.95] * 3, centre_blob=False)
+    powder = identify(Measurement(particles="antinodes", **kw))
+    assert powder and (powder.model, powder.m, powder.n) == ("centre-held-plate", 0, 3)
+    # the same radii as heavy-sand lines are taken at their word
+    heavy = identify(Measurement(particles="nodes", **kw))
+    assert (heavy.m, heavy.n) == (1, 3)
+    assert 0.015 <= POWDER_RADIUS_FLOOR_OVER_A <= 0.025
 
 
 def test_evidence_says_when_the_radii_fit_another_m_than_the_diameters_chose():
