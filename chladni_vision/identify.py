@@ -180,6 +180,13 @@ STRONG_REL = 0.4
 HUB_SAND_MAX_OVER_A = 0.15
 #: P(geometry sees a centre bolt | centre-held plate), P(... | any other model): seeded renders.
 BOLT_HIT, BOLT_FALSE = 0.35, 0.02
+#: ... and of any other model's m = 2 mode: two lines crossing at right angles make a round
+#: blob about as wide as the lines, and four spokes leaving it cover too little of the
+#: circumference for geometry's bolt test (at most ~2m line widths stay covered) to tell them
+#: from a bolt's (six or more spokes do). Measured on six benchmark sets (1135 single modes):
+#: 9 of 103 such m = 2 patterns against 8 of 632 other m (0.013), bolts on 32 % of centre-held
+#: m = 2 modes; the false bolt named two clamped membranes' (2, 1) a centre-held (2, 0) at 0.96.
+BOLT_FALSE_M2 = 0.09
 
 STATUS_OK = "ok"
 STATUS_NO_PATTERN = "no_pattern"
@@ -597,9 +604,10 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
         out += np.log(q * p_cue + (1.0 - q) * (1.0 - p_cue))
     if meas.centre_bolt:
         # Only a centre-held plate has a bolt or hub at its centre; geometry sees one on about
-        # a third of them and on ~2 % of the others. No bolt seen is left neutral: sand or a
+        # a third of them and on ~2 % of the others (9 % of two crossing lines). No bolt seen is left neutral: sand or a
         # washer hides most, and counting the miss cost the model more than it gained.
-        out += np.log(np.where(model == "centre-held-plate", BOLT_HIT, BOLT_FALSE))
+        out += np.log(np.where(model == "centre-held-plate", BOLT_HIT,
+                               np.where(m == 2, BOLT_FALSE_M2, BOLT_FALSE)))
     # Sand ringing a hub (geometry's hub band, just outside a hub of b <= 0.1 a) is sand piled
     # where the plate is held still: the centre's sand, kept off the dead centre by the hub.
     hub_sand = bool(np.any(getattr(meas, "hub_band_over_a", None) is not None

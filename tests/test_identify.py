@@ -472,6 +472,21 @@ def test_centre_bolt_names_the_centre_held_plate(m, n):
     assert identify(meas).model_confidence == pytest.approx(without.model_confidence, abs=1e-9)
 
 
+def test_a_bolt_seen_where_two_lines_cross_weighs_less():
+    """fresh2 easy0006: a clamped membrane's (2, 1), two thick lines crossing at right angles,
+    whose round crossing passed for a bolt (9 % of m = 2 patterns of other models, 1-2 % of
+    other m), named a centre-held (2, 0) at 0.96. The same cues with m = 4 still name it."""
+    def share(m):
+        scores = {k: 0.0 for k in range(13)}
+        scores[m] = 1.0
+        idf = identify(Measurement(m_scores=scores, radii_over_a=[], rim_is_nodal=0.73, clamp_ring=0.59,
+                                   centre_blob=True, centre_bolt=True))
+        return idf.model_confidence if idf.model == "centre-held-plate" else 0.0
+
+    assert share(4) > 0.5
+    assert share(2) < 0.3
+
+
 @pytest.mark.parametrize("model,m,n", [("simply-supported-plate", 1, 2), ("centre-held-plate", 5, 2),
                                        ("clamped-membrane", 3, 3)])
 def test_faint_ghost_rings_do_not_hide_the_mode(model, m, n):
