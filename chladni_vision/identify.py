@@ -381,7 +381,7 @@ class Identification:
     """Outcome of :func:`identify`; truthy only when ``status == "ok"``.
 
     m, n in ``model``'s convention (None unless ok); nodal_diameters / nodal_circles are the raw
-    counts; confidence = P(reported (m, n) label) * fit_factor, where label_posterior is that
+    counts measured (the mode's own: ``physics.counts_from_index``); confidence = P(reported (m, n) label) * fit_factor, where label_posterior is that
     posterior and fit_factor (<= 1) falls with missed interior circles, unexplained strong
     circles and radii more than 3 sigma off; model_confidence = P(reported model);
     counts_confidence = P(m and the number of interior circles); residual_over_a = RMS of the
@@ -414,6 +414,9 @@ class Identification:
     best_guess: dict | None = None
     pattern_score: float | None = None
     pattern_phi_deg: float | None = None
+    #: the measured radii matched to the mode's interior circles (rim-band ridges included),
+    #: innermost first: the circles the answer takes as nodal
+    matched_radii_over_a: tuple = ()
     two_mode: dict | None = None
     order_lead: float | None = None
     evidence: dict = field(default_factory=dict)
@@ -430,6 +433,7 @@ class Identification:
                 "extra": list(self.extra), "max_z": self.max_z, "fit_factor": self.fit_factor,
                 "label_posterior": self.label_posterior, "best_guess": self.best_guess,
                 "pattern_score": self.pattern_score, "pattern_phi_deg": self.pattern_phi_deg,
+                "matched_radii_over_a": list(self.matched_radii_over_a),
                 "two_mode": self.two_mode, "order_lead": self.order_lead, "reason": self.reason,
                 "evidence": {k: _json_scalar(v) for k, v in self.evidence.items()}}
 
@@ -1064,7 +1068,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         residual_over_a=float(np.sqrt(np.mean(np.square(res)))) if res else None,
         predicted_radii_over_a=tuple(float(x) for x in pr), matched=matched, missed=missed,
         extra=extra_idx, max_z=float(max(zs)) if zs else None, alternatives=alts,
-        pattern_score=pattern_score, pattern_phi_deg=pattern_phi, order_lead=order_lead)
+        pattern_score=pattern_score, pattern_phi_deg=pattern_phi, order_lead=order_lead,
+        matched_radii_over_a=tuple(sorted(float(r[j]) for j, _ in matched)))
     if two is not None:
         out.two_mode = {"single": round(float(two.single), 4), "pair": round(float(two.pair), 4),
                         "second": None if two.second is None else list(two.second),

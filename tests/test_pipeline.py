@@ -348,3 +348,55 @@ def test_no_contrast_on_one_side_reads_the_other_brightness_with_a_capped_confid
     assert res.details["segment"].get("brightness_retry") is True
     assert res.status == "ok" and (res.m, res.nodal_circles) == (3, len(truth["circles"]))
     assert 0.0 < res.confidence <= P.BRIGHTNESS_RETRY_CONFIDENCE
+
+
+@pytest.mark.parametrize("m,phi,want", [(0, 10.0, []), (1, 0.0, [90.0]), (2, 10.0, [55.0, 145.0]),
+                                        (3, 100.0, [10.0, 70.0, 130.0]), (2, None, [])])
+def test_mode_diameter_angles_follow_cos_m_theta_minus_phi(m, phi, want):
+    from chladni_vision.pipeline import mode_diameter_angles_deg
+
+    got = mode_diameter_angles_deg(m, phi)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    if m and phi is not None:       # each is a zero of cos(m (theta - phi))
+        np.testing.assert_allclose(np.cos(np.deg2rad(m * (np.asarray(got) - phi))), 0.0, atol=1e-9)
+
+
+def test_an_identified_mode_reports_its_own_lines_and_keeps_the_measured_ones():
+    """Sand ringing a hub measured as a circle at 0.12 a, which identification took as no nodal
+    circle of the centre-held (5, 1): the result counts the mode's one circle; geometry's
+    reading stays in details. A geometry that counted another m gets the mode's diameters at
+    the fitted orientation."""
+    from types import SimpleNamespace
+
+    from chladni_vision.pipeline import report_mode_lines
+
+    res = Result(file="x.jpg", nodal_diameters=5, nodal_circles=2, circle_radii_over_a=[0.12, 0.66],
+                 diameter_angles_deg=[1.0, 37.0, 73.0, 109.0, 145.0])
+    ident = SimpleNamespace(model="centre-held-plate", m=5, n=1, pattern_phi_deg=0.0, matched_radii_over_a=(0.661,))
+    report_mode_lines(res, ident)
+    assert (res.nodal_diameters, res.nodal_circles, res.circle_radii_over_a) == (5, 1, [0.661])
+    assert res.diameter_angles_deg == [1.0, 37.0, 73.0, 109.0, 145.0]      # measured: kept
+    assert res.details["geometry"]["measured"]["nodal_circles"] == 2
+    assert res.details["geometry"]["measured"]["circle_radii_over_a"] == [0.12, 0.66]
+    # a clamped membrane's (2, 3): n - 1 interior circles; geometry had counted one diameter
+    res = Result(file="y.jpg", nodal_diameters=1, nodal_circles=2, circle_radii_over_a=[0.44, 0.79],
+                 diameter_angles_deg=[30.0])
+    report_mode_lines(res, SimpleNamespace(model="clamped-membrane", m=2, n=3, pattern_phi_deg=20.0,
+                                           matched_radii_over_a=(0.4456, 0.7868)))
+    assert (res.nodal_diameters, res.nodal_circles) == (2, 2)
+    assert res.diameter_angles_deg == [65.0, 155.0]
+    assert res.details["geometry"]["measured"]["nodal_diameters"] == 1
+
+
+@pytest.mark.slow
+def test_the_pattern_checks_orientation_puts_the_diameters_where_geometry_measures_them():
+    """mode_diameter_angles_deg(m, pattern_phi_deg) and geometry's traced lines share one frame
+    (the top view's), so a mode whose m geometry missed is drawn where its lines are."""
+    from chladni_vision.pipeline import mode_diameter_angles_deg
+
+    rend = _render("clamped-plate", 3, 1, phi=23.0)
+    st = run_stages(_decode(rend), rig=rend.rig, camera=rend.camera)
+    assert st.result.status == "ok" and st.result.nodal_diameters == 3
+    fitted = mode_diameter_angles_deg(3, st.identification.pattern_phi_deg)
+    d = (np.asarray(fitted) - np.asarray(st.result.diameter_angles_deg) + 90.0) % 180.0 - 90.0
+    assert np.abs(d).max() < 1.5
