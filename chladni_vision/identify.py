@@ -381,7 +381,8 @@ class Identification:
     """Outcome of :func:`identify`; truthy only when ``status == "ok"``.
 
     m, n in ``model``'s convention (None unless ok); nodal_diameters / nodal_circles are the raw
-    counts measured (the mode's own: ``physics.counts_from_index``); confidence = P(reported (m, n) label) * fit_factor, where label_posterior is that
+    counts measured (the mode's own: ``physics.counts_from_index``; matched_radii_over_a the
+    measured circles it takes as nodal); confidence = P(reported (m, n) label) * fit_factor, where label_posterior is that
     posterior and fit_factor (<= 1) falls with missed interior circles, unexplained strong
     circles and radii more than 3 sigma off; model_confidence = P(reported model);
     counts_confidence = P(m and the number of interior circles); residual_over_a = RMS of the

@@ -425,39 +425,7 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         res.nodal_diameters = ident.nodal_diameters
     if not ident:
         return finish(ident.status, _sentence(ident.reason) or "no single mode fits the pattern")
-    report_mode_lines(res, ident)
     return finish()
-
-
-def mode_diameter_angles_deg(m: int, phi_deg) -> list[float]:
-    """The nodal diameters of cos(m (theta - phi)) in [0, 180): phi + (90 + 180 k) / m."""
-    if m <= 0 or phi_deg is None:
-        return []
-    return sorted(round(float((phi_deg + (90.0 + 180.0 * k) / m) % 180.0), 3) for k in range(m))
-
-
-def report_mode_lines(res: Result, ident) -> None:
-    """An identified mode's nodal lines as the result's: its counts (model-free), the measured
-    circles it matched and, when geometry counted another m, the diameters at the orientation
-    the pattern check fitted. Geometry's own reading moves to details["geometry"]["measured"].
-
-    Why: identification weighs every ridge geometry found, and some are no nodal line (sand
-    ringing a hub, the rim's sand, a faint ghost ring, a lone streak read as a diameter); a
-    result whose counts contradict its own (m, n) (a free membrane's (6, 3) with 3 interior
-    circles) is one a reader cannot use, and the sweep re-indexes photos by these counts.
-    """
-    from .physics import counts_from_index
-
-    g = res.details.setdefault("geometry", {})
-    g["measured"] = {"nodal_diameters": res.nodal_diameters, "nodal_circles": res.nodal_circles,
-                     "circle_radii_over_a": list(res.circle_radii_over_a),
-                     "diameter_angles_deg": list(res.diameter_angles_deg)}
-    m = int(ident.m)
-    if res.nodal_diameters != m:
-        res.diameter_angles_deg = mode_diameter_angles_deg(m, ident.pattern_phi_deg)
-    res.nodal_diameters = m
-    res.nodal_circles = int(counts_from_index(ident.model, m, int(ident.n)))
-    res.circle_radii_over_a = [round(float(x), 5) for x in ident.matched_radii_over_a]
 
 
 # ----------------------------------------------------- rim-only centre from concentric circles

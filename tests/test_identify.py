@@ -846,3 +846,18 @@ def test_evidence_names_the_weakest_counted_circle_and_the_strongest_left_out():
     assert ev["min_matched_rel_strength"] == pytest.approx(1.0, abs=1e-6)
     assert ev["max_extra_rel_strength"] == pytest.approx(0.3, abs=1e-6)
     assert ev["min_matched_coverage"] == pytest.approx(0.95, abs=1e-9)
+
+
+def test_matched_radii_are_the_circles_the_mode_takes_as_nodal():
+    """Sand ringing a hub at 0.12 a is no nodal circle of the centre-held (4, 1): identify names
+    the measured circle it matched, which details["identify"] reports beside the raw counts."""
+    mode = physics.get_mode("centre-held-plate", 4, 1, hub_ratio=0.1)
+    scores = {k: 0.1 for k in range(13)}
+    scores[4] = 0.9
+    radii = [0.12, mode.circle_radii_over_a[0] + 0.002]
+    idf = identify(Measurement(m_scores=scores, radii_over_a=radii, radii_std_over_a=[0.004, 0.004],
+                               coverage=[0.9, 0.95], centre_bolt=True, rim_is_nodal=0.1))
+    assert (idf.model, idf.m, idf.n) == ("centre-held-plate", 4, 1)
+    assert idf.nodal_circles == 2
+    assert idf.matched_radii_over_a == pytest.approx((radii[1],), abs=1e-9)
+    assert idf.details()["matched_radii_over_a"] == list(idf.matched_radii_over_a)
