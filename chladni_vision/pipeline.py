@@ -578,6 +578,7 @@ def _powder_rim_reading(first: Reading, top, ring, models, identify_kw) -> Readi
 def _read_once(sand, top, ring, models, identify_kw) -> Reading:
     """geometry.measure, then (when it found nodal lines) the pattern check's polar evidence
     and identify.identify, on one reading of the sand."""
+    from .bolt import centre_disc
     from .geometry import measure, nodal_evidence
     from .identify import Measurement, identify
     from .physics import CIRCULAR_MODELS
@@ -593,6 +594,12 @@ def _read_once(sand, top, ring, models, identify_kw) -> Reading:
     out.measurement = Measurement.from_geometry(geom)
     if ring is not None and ring.probability is not None:
         out.measurement.clamp_ring = ring.probability
+    if not out.measurement.centre_bolt and getattr(top, "image", None) is not None:
+        # a bolt head on the side of the plate's level that sand cannot reach (bolt.py)
+        disc = centre_disc(top.image, top.center_px, top.radius_px, (sand.details or {}).get("sand_brighter"))
+        if disc:
+            out.measurement.centre_bolt = True
+            geom.details["centre_disc_over_a"] = disc.radius_over_a
     out.identification = identify(out.measurement, models=models or CIRCULAR_MODELS,
                                   verifier=functools.partial(pattern_scores, out.pattern),
                                   two_mode=functools.partial(two_mode_fit, out.pattern),
@@ -752,6 +759,9 @@ def _fill_geometry(res: Result, geom) -> None:
         "m_scores": {int(k): _round(v, 4) for k, v in (getattr(geom, "m_scores", {}) or {}).items()},
         "rim_is_nodal": getattr(geom, "rim_is_nodal", None),
         "centre_blob": getattr(geom, "centre_blob", None),
+        # a bolt or hub: geometry's (in the sand density) or bolt.centre_disc's (grey image)
+        "centre_bolt_over_a": _round(getattr(geom, "centre_bolt_radius_over_a", None)
+                                     or (getattr(geom, "details", None) or {}).get("centre_disc_over_a"), 4),
         "angular_purity": _round(getattr(geom, "angular_purity", None), 4),
         "circles": [{k: _round(getattr(c, k, None), 5) for k in
                      ("radius_over_a", "radius_std_over_a", "ellipticity", "center_offset_over_a",
