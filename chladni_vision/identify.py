@@ -381,10 +381,11 @@ class Identification:
     """Outcome of :func:`identify`; truthy only when ``status == "ok"``.
 
     m, n in ``model``'s convention (None unless ok); nodal_diameters / nodal_circles are the raw
-    counts measured (the mode's own: ``physics.counts_from_index``; matched_radii_over_a the
-    measured circles it takes as nodal); confidence = P(reported (m, n) label) * fit_factor, where label_posterior is that
-    posterior and fit_factor (<= 1) falls with missed interior circles, unexplained strong
-    circles and radii more than 3 sigma off; model_confidence = P(reported model);
+    counts measured (the mode's own follow from ``physics.counts_from_index``);
+    matched_radii_over_a: the measured circles the mode takes as nodal; confidence =
+    P(reported (m, n) label) * fit_factor, where label_posterior is that posterior and
+    fit_factor (<= 1) falls with missed interior circles, unexplained strong circles and radii
+    more than 3 sigma off; model_confidence = P(reported model);
     counts_confidence = P(m and the number of interior circles); residual_over_a = RMS of the
     matched radii minus the model's radii; alternatives = [{"model", "m", "n", "score"}] the
     next hypotheses by posterior; matched = [(measured index, predicted index)] for the best;
@@ -609,8 +610,9 @@ def _edge_log_lik(meas: Measurement, nodal_rim: np.ndarray, model: np.ndarray,
         out += np.log(q * p_cue + (1.0 - q) * (1.0 - p_cue))
     if meas.centre_bolt:
         # Only a centre-held plate has a bolt or hub at its centre; geometry sees one on about
-        # a third of them and on ~2 % of the others (9 % of two crossing lines). No bolt seen is left neutral: sand or a
-        # washer hides most, and counting the miss cost the model more than it gained.
+        # a third of them and on ~2 % of the others (9 % of two crossing lines). No bolt seen is
+        # left neutral: sand or a washer hides most, and counting the miss cost the model more
+        # than it gained.
         out += np.log(np.where(model == "centre-held-plate", BOLT_HIT,
                                np.where(m == 2, BOLT_FALSE_M2, BOLT_FALSE)))
     # Sand ringing a hub (geometry's hub band, just outside a hub of b <= 0.1 a) is sand piled
@@ -840,8 +842,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     is at least POWDER_RADIUS_FLOOR_OVER_A); m_sharpness: how strongly a difference of m_scores
     counts (P ~ exp(m_sharpness * score)); m_floor: evidence floor (relative to the best m) so
     that no m is ruled out. A pattern is ``not_a_single_mode`` when the best hypothesis still
-    leaves a radius more than ``max_z`` sigma off, leaves two strong circles unexplained, when a strong circle's ellipticity exceeds ``max_ellipticity``, or when a powder
-    reading's angular purity is below ``min_angular_purity``; for heavy sand a low purity only
+    leaves a radius more than ``max_z`` sigma off, leaves two strong circles unexplained, when
+    a strong circle's ellipticity exceeds ``max_ellipticity``, or when a powder reading's
+    angular purity is below ``min_angular_purity``; for heavy sand a low purity only
     lowers the confidence (x0.5 at purity 0).
 
     verifier: ``[(model, m, n, hub)] -> [(score, phi_deg)]`` (verify.pattern_scores), the
