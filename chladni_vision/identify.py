@@ -949,8 +949,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     res = [r[j] - pr[k] for j, k in matched]
     zs = [abs(res[i]) / sigma[j] for i, (j, _) in enumerate(matched)]
     # (radii_vouch asks for circles as close as heavy-sand lines: its z at the plain floor)
-    sigma_lines = np.sqrt(meas.radii_std_over_a ** 2 + radius_floor_over_a ** 2)
-    zs_lines = [abs(res[i]) / sigma_lines[j] for i, (j, _) in enumerate(matched)]
+    zs_lines = zs if floor == radius_floor_over_a else [
+        abs(res[i]) / math.hypot(meas.radii_std_over_a[j], radius_floor_over_a)
+        for i, (j, _) in enumerate(matched)]
     alts, seen = [], {(best_model, best_m, best_n)}
     for g in np.argsort(-p_group):
         i = int(np.nonzero(tab.group == g)[0][0])

@@ -231,3 +231,19 @@ def test_analyse_unknown_model_is_a_usage_error(photo, capsys):
         cli.main(["analyse", str(photo), "--model", "plate"])
     assert e.value.code == 2
     assert "--model" in capsys.readouterr().err
+
+
+def test_the_clis_model_names_are_physics_models():
+    """commands.modes keeps its own copy of the model names (``chladni --help`` must not import
+    numpy); --model offers the circular ones."""
+    import argparse
+
+    from chladni_vision import physics
+    from chladni_vision.commands import add_model_option
+    from chladni_vision.commands.modes import MODEL_NAMES
+
+    assert MODEL_NAMES == physics.MODELS
+    p = argparse.ArgumentParser()
+    add_model_option(p)
+    (action,) = [a for a in p._actions if a.dest == "model"]
+    assert tuple(action.choices) == physics.CIRCULAR_MODELS
