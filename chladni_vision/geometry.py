@@ -435,6 +435,16 @@ LONE_RAY_RATIO = (0.5, 0.3)
 WEAK_DIAMETERS_OVER_CIRCLES = 0.35
 
 
+#: A lone diameter far fainter than the circles is no nodal line either (every nodal line of a
+#: single mode gathers sand alike, as WEAK_DIAMETERS_OVER_CIRCLES says for m >= 2): doubt ramps
+#: from the first strength ratio (line over the circles' median) down to full at the second.
+#: On the seven benchmark sets (676 photos) every true m = 1 line keeps >= 0.73 of the circles'
+#: strength; the lone lines below 0.45 were a specular streak through the centre of a
+#: centre-held (0, 2) (dev2 bolted0000, 0.31: read (1, 2) at 0.59) and lines of m = 0, 3 and 6
+#: patterns.
+LONE_FAINT_OVER_CIRCLES = (0.55, 0.35)
+
+
 #: Doubt from which the lone diameter's rival m is reported instead (see measure()).
 LONE_SWITCH_DOUBT = 0.8
 
@@ -488,7 +498,8 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
     alone is m = 1 only when the combs of more lines do not explain the angular profile nearly
     as well (faint further diameters of an m = 3 pattern, one of them traced), and when the line
     is not a partial streak weaker than the ring structure (an m = 0 pattern with a ragged band
-    or streak through the centre, seen over part of its length), and when both its rays carry
+    or streak through the centre, seen over part of its length) or a whole line far fainter
+    than the rings (LONE_FAINT_OVER_CIRCLES), and when both its rays carry
     sand (a diameter crosses the centre; a heap or glare band on one side does not:
     LONE_RAY_RATIO; the rival is the best comb of >= 2 lines in ``scores_without_line``, the
     comb scores with the line's strip left out, when given, else as for a streak). Returns {doubt, rival_m (the comb or 0 the doubt
@@ -528,6 +539,9 @@ def lone_diameter_doubt(m_scores: dict, diameter=None, circle_strengths=(), stre
             # a partial line weaker than the rings: a streak or ragged band, not a diameter
             if rel < 1.0:
                 d_weak = float(np.clip((0.75 - diameter.coverage) / 0.15, 0.0, 1.0))
+            # a line far fainter than the rings, whole or not
+            hi, lo = LONE_FAINT_OVER_CIRCLES
+            d_weak = max(d_weak, float(np.clip((hi - rel) / (hi - lo), 0.0, 1.0)))
     if streak is not None:
         wide = streak.get("width_over_a", 0.0) > STREAK_WIDE_LINES * width_over_a
         unchecked = not streak.get("reference_ratio", 0.0) > 0

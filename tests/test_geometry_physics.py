@@ -111,6 +111,36 @@ def test_lines_far_fainter_than_the_rings_are_no_nodal_diameters():
     assert g2.m == 2 and "weak_diameters_m" not in g2.details
 
 
+def test_a_lone_line_far_fainter_than_the_rings_is_in_doubt():
+    scores = {0: 0.2, 1: 0.4, 2: 0.15, 3: 0.12}
+    rings = [0.5, 0.6]                                    # median 0.55
+    line = lambda rel: NodalDiameter(angle_deg=30.0, strength=rel * 0.55, coverage=1.0,
+                                     ray_coverage=(1.0, 1.0))
+    faint = lone_diameter_doubt(scores, line(0.3), rings)
+    assert faint["doubt"] == 1.0 and faint["rival_m"] == 0
+    assert abs(faint["strength_over_circles"] - 0.3) < 1e-9
+    assert abs(lone_diameter_doubt(scores, line(0.45), rings)["doubt"] - 0.5) < 1e-9   # the ramp
+    assert lone_diameter_doubt(scores, line(0.75), rings)["doubt"] == 0.0   # true m = 1: >= 0.73
+    assert lone_diameter_doubt(scores, line(0.3), [])["doubt"] == 0.0        # no rings to compare
+
+
+def test_measure_reports_m0_for_a_faint_whole_line_across_an_m0_pattern():
+    # A smooth faint band right through the centre of a clamped membrane (0, 3) (a specular
+    # streak that segmentation kept): both rays covered, so only its faintness gives it away.
+    import cv2
+
+    img, c, R, truth = sand_top_view("clamped-membrane", 0, 3, 0.0, size=400, seed=6)
+    a = np.deg2rad(35.0)
+    end = lambda f: (int(c[0] + f * R * np.cos(a)), int(c[1] + f * R * np.sin(a)))
+    ov = img.copy()
+    cv2.line(ov, end(-0.95), end(0.95), 80, 4)
+    g = measure(segment(np.maximum(img, ov), c, R), c, R)
+    lone = g.details.get("lone_diameter") or {}
+    assert lone.get("strength_over_circles", 1.0) < 0.45 and lone["switched"]
+    assert g.m == 0 and g.diameters == []
+    assert np.max(np.abs(np.array(g.circle_radii_over_a) - truth["circles"])) < 0.005
+
+
 def _rings_and_bolt(bolt_over_a, size=401, seed=0):
     # Thin sparse rings (centre-held (0, 2): 0.513, 0.872 a) and a bright bolt that
     # segmentation kept in its mask, denser than every grain of sand.
