@@ -300,7 +300,10 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         if not (force or (gain is not None and gain >= COLOUR_GAIN_MIN)):
             return None, None
         top_c = top_view(colour_photo().image, rect, radius_px=top_radius_px).image
+        colour_segmented.append(True)
         return segment(top_c, st.top.center_px, st.top.radius_px), top_c
+
+    colour_segmented = []
 
     def colour_wins(sand_c):
         """Whether colour sets the sand off better than grey: segment's own contrast (sand side
@@ -367,10 +370,13 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     # made it) but whose reading gave no mode, or only a doubtful one: colour is looked at now,
     # after the fact, so only photos that failed in grey pay for it. Colour must win as above,
     # and then give a clean mode that explains its own evidence better than grey's reading did.
-    if "colour_gain" not in tm and can_colour \
+    # The gain test is skipped here: it reads one-sided fine-scale deviations, which broad
+    # powder mounds and sand on a plate's texture need not show (blue powder on grey steel:
+    # gain 1.02, the pattern ten times as visible in colour as in grey).
+    if not colour_segmented and can_colour \
             and (not _clean(reading) or reading.identification.confidence < COLOUR_RETRY_BELOW):
         t0 = time.perf_counter()
-        sand_c, top_c = colour_sand()
+        sand_c, top_c = colour_sand(force=True)
         if sand_c:
             r_c, sw_c, pol_c = read_both_ways(sand_c, top_c, timed=False)
             if colour_wins(sand_c) and _clean(r_c) \

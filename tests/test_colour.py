@@ -193,3 +193,20 @@ def test_coloured_sand_behind_a_streak_is_retried_in_colour(tmp_path, monkeypatc
     monkeypatch.setattr(P, "COLOUR_RETRY_BELOW", -1.0)
     grey = P.run_stages(str(path), rig=rend.rig, camera=rend.camera).result
     assert (grey.m, grey.n) != (2, 1)
+
+
+@pytest.mark.slow
+def test_colour_is_retried_when_the_gain_test_misses_it(tmp_path, monkeypatch):
+    # The reduced decode's gain test can miss coloured sand (broad powder mounds, sand on a
+    # textured plate: blue powder on grey steel measured 1.02). A grey reading that failed then
+    # still looks at colour, after the fact: the sparse red sand of the first case above, with
+    # the gain test made blind, is read in colour all the same.
+    import chladni_vision.pipeline as P
+
+    path, rend = _coloured_photo(tmp_path, "red", "clamped-membrane", 3, 2, seed=4, n_grains=12000,
+                                 tilt_deg=12.0, noise=1.5)
+    monkeypatch.setattr(P, "_colour_gain", lambda photo, top: 1.0)
+    st = P.run_stages(str(path), rig=rend.rig, camera=rend.camera)
+    tm = st.timings_ms
+    assert tm["colour_gain"] == 1.0 and tm.get("colour_retry", 0) > 0 and tm.get("colour")
+    assert st.result.status == "ok" and (st.result.m, st.result.n) == (3, 2)
