@@ -371,8 +371,9 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     # after the fact, so only photos that failed in grey pay for it. Colour must win as above,
     # and then give a clean mode that explains its own evidence better than grey's reading did.
     # The gain test is skipped here: it reads one-sided fine-scale deviations, which broad
-    # powder mounds and sand on a plate's texture need not show (blue powder on grey steel:
-    # gain 1.02, the pattern ten times as visible in colour as in grey).
+    # powder mounds and sand on a plate's texture need not show (fresh hard0014, blue sand on
+    # black steel: gain 1.01 with the pattern five times as visible in colour; read right at
+    # 0.999 once colour is looked at).
     if not colour_segmented and can_colour \
             and (not _clean(reading) or reading.identification.confidence < COLOUR_RETRY_BELOW):
         t0 = time.perf_counter()
