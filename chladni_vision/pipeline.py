@@ -289,10 +289,13 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
     has_path = isinstance(photo, (str, os.PathLike))
     can_colour = has_path or st.photo.is_color
 
+    colour_segmented = False
+
     def colour_sand(force=False):
-        """The gain test on a reduced colour copy and, when it passes (or ``force``), the colour
-        top view segmented: (sand, top view image), or (None, None). Keep the colour sand only
-        when :func:`colour_wins`."""
+        """The gain test on a reduced colour copy (recorded in ``tm``) and, when it passes (or
+        ``force``), the colour top view segmented: (sand, top view image), or (None, None). Keep
+        the colour sand only when :func:`colour_wins`."""
+        nonlocal colour_segmented
         from .segment import COLOUR_GAIN_MIN
 
         gain = _colour_gain(photo if has_path else st.photo.image, st.top)
@@ -300,10 +303,8 @@ def run_stages(photo, rig=None, camera=None, *, models=None, top_radius_px: floa
         if not (force or (gain is not None and gain >= COLOUR_GAIN_MIN)):
             return None, None
         top_c = top_view(colour_photo().image, rect, radius_px=top_radius_px).image
-        colour_segmented.append(True)
+        colour_segmented = True
         return segment(top_c, st.top.center_px, st.top.radius_px), top_c
-
-    colour_segmented = []
 
     def colour_wins(sand_c):
         """Whether colour sets the sand off better than grey: segment's own contrast (sand side
