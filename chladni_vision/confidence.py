@@ -161,6 +161,9 @@ FEATURES = {
     # like the one read (right in 5 of 22 such readings of the five benchmark sets)
     "rival_pattern_wins": lambda ev: 0.0 if ev.get("pattern_rival") is None
     else _clip(_get(ev, "pattern_rival") / 0.05, 0.0, 1.0),
+    # powder: another counts' mode explains the powder's own map about as well (verify.mound_scores)
+    "mound_rival": lambda ev: 0.0 if ev.get("mound_rival") is None
+    else _clip(_get(ev, "mound_rival") + 0.05, 0.0, 0.1) / 0.1,
     # a rim-only pose the pattern's symmetry did not decide (the optical-axis guess), a rim
     # found as a shadow's outline or in colour only
     "rim_pose_guess": lambda ev: float(ev.get("rect_method") == "rim"
@@ -182,7 +185,7 @@ SIGNS = {"logit_label": 1, "log_label_lead": 1, "logit_counts": 1, "log_counts":
          "two_mode_gain": -1, "ellipticity": -1, "antinodes": -1, "polarity_switched": -1,
          "polarity_checked": -1, "polarity_margin": 1, "colour": -1, "rim_only": -1,
          "log_counts_lead": 1, "circle_rival": -1, "m_rival": -1, "weak_circle": -1, "partial_circle": -1,
-         "extra_circle": -1, "weak_diameters": -1, "radii_other_m": -1, "pattern_rival": -1, "rival_pattern_wins": -1, "rim_pose_guess": -1, "rim_shadow": -1, "rim_colour": -1}
+         "extra_circle": -1, "weak_diameters": -1, "radii_other_m": -1, "pattern_rival": -1, "rival_pattern_wins": -1, "mound_rival": -1, "rim_pose_guess": -1, "rim_shadow": -1, "rim_colour": -1}
 
 
 def features(ev: dict, names=None) -> dict:

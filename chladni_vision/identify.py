@@ -135,6 +135,23 @@ ELLIPTICITY_SOFT = 0.05
 #: with glare across them, read (1, 4) at 0.99: S 0.42).
 SYMMETRY_LO, SYMMETRY_HI, SYMMETRY_FLOOR = 0.5, 0.65, 0.15
 PATTERN_WEIGHT = 0.0
+#: How strongly the powder's own map re-ranks a powder reading's labels (verify.mound_scores: the
+#: correlation of the density's ranks with each mode's |w|): log P += MOUND_WEIGHT * score over
+#: the N_MOUND leading labels. Unlike the nodal pattern check, which scores each label on the
+#: valleys the reading itself drew, this judges all labels on one map of the powder, where the
+#: labels the counts cannot tell apart differ: a free edge's outer mound against the rim
+#: against a clamped rim left bare (a free (m, n) and a clamped (m, n - 1) share their inner
+#: circles), the mounds round a centre-held (0, n)'s rings against a free plate's (1, n) lobes
+#: (radii within 0.01 a). Measured on the seven benchmark sets (1269 single modes): exact +6 at
+#: 50 (+5 at 30, +6 at 60), the independent renderer unchanged; renders of centre-held (0, 2)
+#: and (0, 3) powder 0 -> 6 of 6 right.
+MOUND_WEIGHT = 50.0
+N_MOUND = 8
+#: Below this mound score the powder does not gather where the best mode moves: no single mode
+#: (and the pipeline's other polarity may take over). On the seven benchmark sets every right
+#: powder answer scores >= 0.17; 13 wrong ones scored below 0.15, six of them heavy sand read
+#: as powder (fresh3 rim0005: a heavy (3, 4) lost to a powder (2, 4) at 0.11).
+MOUND_MIN = 0.15
 #: Two modes explaining the sand better than the best one by this correlation gain:
 #: not_a_single_mode (verify.two_mode_fit). With the templates drawn at the right radii, right
 #: answers on 342 cached renders gain at most 0.054 (95th percentile 0.02) and the superpositions
@@ -831,7 +848,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
              n_alternatives: int = 3, max_ellipticity: float = 0.15,
              min_angular_purity: float = 0.2, max_z: float = 5.0, verifier=None,
              n_verify: int = 3, pattern_weight: float = PATTERN_WEIGHT, two_mode=None,
-             two_mode_gain: float = TWO_MODE_GAIN) -> Identification:
+             two_mode_gain: float = TWO_MODE_GAIN, mound=None, n_mound: int = N_MOUND,
+             mound_weight: float = MOUND_WEIGHT) -> Identification:
     """Posterior over (model, m, n) from a :class:`Measurement` (or anything with the
     attributes of ``geometry.NodalGeometry``).
 
@@ -851,7 +869,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     image's word on the leading labels; two_mode: ``((model, m, n, hub), phi_deg) -> fit``
     with ``fit.gain`` (verify.two_mode_fit): a best label whose pattern two modes explain
     better by >= ``two_mode_gain`` (correlation) is not_a_single_mode; a smaller gain lowers
-    the confidence.
+    the confidence. mound: for light powder, ``[(model, m, n, hub)] -> [(score, phi_deg)]``
+    (verify.mound_scores on the powder density): log P += ``mound_weight`` * score on the
+    ``n_mound`` leading labels (see MOUND_WEIGHT).
     """
     meas = measurement if isinstance(measurement, Measurement) else Measurement.from_geometry(measurement)
     models = physics.check_circular_models(models)
@@ -909,6 +929,9 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     pattern = None
     if verifier is not None:
         log_post, pattern = _apply_verifier(verifier, tab, log_post, n_verify, pattern_weight)
+    mound_info = None
+    if mound is not None:
+        log_post, mound_info = _apply_verifier(mound, tab, log_post, n_mound, mound_weight)
     log_post -= log_post.max()
     p = np.exp(log_post)
     p /= p.sum()
@@ -1049,6 +1072,14 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         rivals = [pattern["group_score"][g] for g in pattern["checked"]
                   if counts_key[tab.group == g][0] != best_m * 100 + k_real]
         pattern_rival = float(max(rivals) - pattern_score) if rivals else None
+    # ... and the same on the powder's own map (a free (m, n) and a clamped (m, n - 1) differ only
+    # in the band against the rim: a near tie there is doubt the posterior does not show)
+    mound_score = mound_rival = None
+    if mound_info is not None:
+        mound_score = float(mound_info["group_score"][tab.group[best_i]])
+        rivals = [mound_info["group_score"][g] for g in mound_info["checked"]
+                  if counts_key[tab.group == g][0] != best_m * 100 + k_real]
+        mound_rival = float(max(rivals) - mound_score) if rivals else None
     evidence = {
         "label_posterior": p_label, "second_label_posterior": second, "model_posterior": p_model,
         "counts_posterior": p_counts, "edge_posterior": p_edge, "fit_factor": fit, "m": best_m,
@@ -1065,7 +1096,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
         "min_matched_rel_strength": float(min(rel_all[j] for j, _ in matched)) if matched else None,
         "min_matched_coverage": float(min(meas.coverage[j] for j, _ in matched)) if matched else None,
         "max_extra_rel_strength": float(max(rel_all[j] for j in extra_idx)) if extra_idx else 0.0,
-        "m_score": m_scores.get(best_m), "radii_lead": radii_lead, "pattern_rival": pattern_rival}
+        "m_score": m_scores.get(best_m), "radii_lead": radii_lead, "pattern_rival": pattern_rival,
+        "mound_score": mound_score, "mound_rival": mound_rival}
     out = Identification(
         evidence=evidence, status=STATUS_OK, model=best_model, m=best_m, n=best_n, nodal_diameters=counted_m,
         nodal_circles=raw_circles, confidence=p_label * fit, fit_factor=fit, label_posterior=p_label, model_confidence=p_model,
@@ -1100,6 +1132,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
                    f"(correlation {two.single:.2f} -> {two.pair:.2f})")
     if pattern_score is not None and pattern_score < PATTERN_MIN:
         why.append(f"the sand does not follow the best mode's nodal pattern (correlation {pattern_score:.2f})")
+    if mound_score is not None and mound_score < MOUND_MIN:
+        why.append(f"the powder does not gather where the best mode moves (correlation {mound_score:.2f})")
     # Powder mounds are broad and smooth, so the valleys between them give a clean angular
     # profile; a powder reading whose angular power is mostly outside m's harmonics is no
     # mound pattern (on both cached sets all 12 such readings were wrong, 11 of them heavy sand

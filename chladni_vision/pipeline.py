@@ -508,17 +508,24 @@ class Reading:
         ps = None if ident is None else ident.pattern_score
         return float("-inf") if ps is None else float(ps)
 
+    @property
+    def mound_score(self) -> float | None:
+        """A powder reading's verify.mound_scores of its best mode (None for heavy sand or no
+        mode)."""
+        ident = self.identification
+        return None if ident is None else (ident.evidence or {}).get("mound_score")
+
     def summary(self) -> dict:
         """particles, status, (m, n) (the best guess when not a clean mode), pattern score and
         label posterior: what details["polarity"] reports of each reading."""
         ident = self.identification
         out = {"particles": self.sand.particles, "status": getattr(self.geometry, "status", None) or "no_pattern",
-               "m": None, "n": None, "pattern_score": None, "label_posterior": None}
+               "m": None, "n": None, "pattern_score": None, "label_posterior": None, "mound_score": None}
         if ident is not None:
             g = ident.best_guess or {}
             out.update(status=ident.status, m=ident.m if ident else g.get("m"), n=ident.n if ident else g.get("n"),
                        pattern_score=_round(ident.pattern_score, 4),
-                       label_posterior=_round(ident.label_posterior, 4))
+                       label_posterior=_round(ident.label_posterior, 4), mound_score=_round(self.mound_score, 4))
         return out
 
 
@@ -590,7 +597,7 @@ def _read_once(sand, top, ring, models, identify_kw) -> Reading:
     from .geometry import measure, nodal_evidence
     from .identify import Measurement, identify
     from .physics import CIRCULAR_MODELS
-    from .verify import pattern_scores, polar_evidence, two_mode_fit
+    from .verify import mound_scores, pattern_scores, polar_evidence, two_mode_fit
 
     geom = measure(sand, top.center_px, top.radius_px)
     out = Reading(sand, geom)
@@ -608,9 +615,14 @@ def _read_once(sand, top, ring, models, identify_kw) -> Reading:
         if disc:
             out.measurement.centre_bolt = True
             geom.details["centre_disc_over_a"] = disc.radius_over_a
+    # Powder: every label is also judged on the powder's own map (identify.MOUND_WEIGHT).
+    mound = None
+    if sand.particles == "antinodes":
+        mound = functools.partial(mound_scores, polar_evidence(sand.density, sand.plate_mask, top.center_px,
+                                                               top.radius_px))
     out.identification = identify(out.measurement, models=models or CIRCULAR_MODELS,
                                   verifier=functools.partial(pattern_scores, out.pattern),
-                                  two_mode=functools.partial(two_mode_fit, out.pattern),
+                                  two_mode=functools.partial(two_mode_fit, out.pattern), mound=mound,
                                   **(identify_kw or {}))
     out.identify_ms = round((time.perf_counter() - t0) * 1e3, 2)
     return out

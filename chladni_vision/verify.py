@@ -142,6 +142,69 @@ def pattern_scores(pe: PolarEvidence, hypotheses, *, nu: float = 0.3) -> list:
     return out
 
 
+# ------------------------------------------------------------------------------ powder mounds
+
+def _average_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks of ``x`` scaled to [0, 1], ties sharing their average rank (a bare plate is one big
+    tie at zero density: ordinal ranks would scatter it at random)."""
+    _, inv, cnt = np.unique(x, return_inverse=True, return_counts=True)
+    ends = np.cumsum(cnt)
+    avg = ends - 0.5 * (cnt + 1)
+    return (avg[inv] / max(len(x) - 1, 1)).astype(np.float64)
+
+
+def mound_scores(pd: PolarEvidence, hypotheses, *, nu: float = 0.3) -> list:
+    """[(score, phi_deg)] per hypothesis (model, m, n, hub_ratio): how well the mode's amplitude
+    |w| = |R(r) cos m(theta - phi)| explains light powder on the antinodes.
+
+    Powder gathers where the plate moves most, so its density grows with |w| by a law that
+    depends on the powder, the amplitude and the light: the score is the area-weighted Pearson
+    correlation of the density's ranks with |w| over the valid samples from R_MIN out to the rim
+    (a free edge's powder hugs it, a clamped edge leaves it bare), maximised over phi (an FFT along
+    theta). Unlike pattern_scores, which correlates each reading's own nodal evidence (the
+    valleys between the mounds a reading drew), this judges every hypothesis on the same map of
+    the powder itself (geometry.mound_field_score is its rank-correlation twin on the top view).
+    ``pd``: the powder density (segment's density) on the polar grid (:func:`polar_evidence`).
+    """
+    r = pd.r_over_a
+    th = np.deg2rad(pd.theta_deg)
+    sel = r >= R_MIN
+    ok = pd.valid[:, sel] & np.isfinite(pd.values[:, sel])
+    if ok.sum() < 50:
+        return [(0.0, None) for _ in hypotheses]
+    X = np.zeros(ok.shape)
+    X[ok] = _average_ranks(pd.values[:, sel][ok])
+    w = ok * r[sel][None, :]
+    W = w.sum()
+    Xd = X - (w * X).sum() / W
+    Xc = Xd * w                             # sums to zero: the template's mean drops out
+    x_norm = math.sqrt(float((Xc * Xd).sum()))
+    if x_norm <= 0:
+        return [(0.0, None) for _ in hypotheses]
+    out = []
+    for model, m, n, hub in hypotheses:
+        try:
+            R, _ = _radial(model, int(m), int(n), hub, float(nu), len(r))
+        except (ValueError, KeyError):
+            out.append((-1.0, None))
+            continue
+        A = np.abs(R[sel])
+        c = np.abs(np.cos(int(m) * th)) if m else np.ones(len(th))
+        F0 = c[:, None] * A[None, :]
+        f_norm = math.sqrt(float((w * (F0 - (w * F0).sum() / W) ** 2).sum()))
+        if f_norm <= 0:
+            out.append((0.0, None))
+            continue
+        G = Xc @ A                              # (n_theta,): sum over r of Xc |R|
+        if not m:
+            out.append((float(G.sum() / (x_norm * f_norm)), None))
+            continue
+        cc = np.fft.irfft(np.fft.rfft(G) * np.conj(np.fft.rfft(c)), n=len(th))
+        k = int(np.argmax(cc))
+        out.append((float(cc[k] / (x_norm * f_norm)), float(pd.theta_deg[k] % (180.0 / m))))
+    return out
+
+
 # ------------------------------------------------------------------------------ two modes
 
 @dataclass

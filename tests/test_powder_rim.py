@@ -106,9 +106,18 @@ def test_pipeline_reads_a_bright_edge_at_a_nodal_rim_as_no_mound(model, m, n):
     free = P._read_once(_sand(d, plate), top, None, None, None)
     assert [c.radius_over_a for c in free.geometry.circles if c.radius_over_a > 0.8]
     rd = P._read(_sand(d, plate), top, None, None, None)
-    assert rd.rim is not None and rd.rim["kept"] == "nodal_rim", rd.rim
-    assert rd.rim["nodal_rim"] > rd.rim["free_edge"] + 0.1
-    assert rd.geometry.circles == [] and rd.identification.m == m
+    ident = rd.identification
+    assert (ident.status, ident.model, ident.m, ident.n) == ("ok", model, m, n)
+    fi = free.identification
+    if (fi.model, fi.m, fi.n) != (model, m, n):
+        # the free-edge reading's mode is wrong: the nodal-rim reading must have replaced it
+        assert rd.rim is not None and rd.rim["kept"] == "nodal_rim", rd.rim
+        assert rd.rim["nodal_rim"] > rd.rim["free_edge"] + 0.1
+        assert rd.geometry.circles == []
+    else:
+        # identify's look at the powder's own map (identify.MOUND_WEIGHT) already took the outer
+        # circle for clutter: the two readings then explain the powder alike
+        assert rd.rim is not None and abs(rd.rim["nodal_rim"] - rd.rim["free_edge"]) < 0.01, rd.rim
 
 
 def test_pipeline_keeps_a_free_edge_with_powder_against_the_rim():
