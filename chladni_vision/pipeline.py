@@ -693,13 +693,21 @@ def sand_ring_duty(sand, top) -> tuple[float, int]:
 
 
 def _narrow_rings(rings) -> bool:
-    """Heavy sand beyond doubt: >= 2 rings narrower than RING_DUTY_NODES of their spacing (a
-    powder mound fills a large part of the gap between two nodal circles, >= 0.25 on the
-    benchmark renders; segment's own rule). The powder reading of such sand finds a mode in the
-    bare plate between the rings (dev rim0011: clamped membrane (1, 4) read as (0, 4))."""
-    from .segment import RING_DUTY_NODES
+    """Heavy sand beyond doubt: >= 2 rings narrower than NARROW_RING_DUTY of their spacing (a
+    powder mound fills a large part of the gap between two nodal circles). The powder reading of
+    such sand finds a mode in the bare plate between the rings (dev rim0011: clamped membrane
+    (1, 4) read as (0, 4))."""
+    return rings is not None and rings[1] >= 2 and rings[0] < NARROW_RING_DUTY
 
-    return rings is not None and rings[1] >= 2 and rings[0] < RING_DUTY_NODES
+
+#: Ring duty (width over spacing, segment._ring_duty) below which heavy sand is beyond doubt and
+#: no powder reading is made. Stricter than segment's own polarity rule (RING_DUTY_NODES = 0.23):
+#: the project's powder renders measure >= 0.25, but the independent renderer's powder mound
+#: rings 0.21-0.22, where heavy-sand rings reach too (0.07-0.22), so in that band both readings
+#: are made and compared, the powder one judged on its own map (identify.MOUND_MIN). Measured
+#: (0.23 -> 0.18): the seven project sets unchanged (also at 0.12), the independent renderer's
+#: nodal counts +2 (two (0, 3) powder photos), one of its powder (5, 3) now a (5, 4).
+NARROW_RING_DUTY = 0.18
 
 
 def better_reading(first: Reading, second: Reading) -> Reading:

@@ -12,8 +12,12 @@ from sandbed import sand_top_view
 
 
 def test_narrow_rings_needs_two_rings_narrower_than_the_ring_test():
-    assert P._narrow_rings((RING_DUTY_NODES - 0.05, 3))
+    assert P._narrow_rings((P.NARROW_RING_DUTY - 0.05, 3))
     assert not P._narrow_rings((RING_DUTY_NODES + 0.05, 3))     # mound rings
+    # between the two rules (the independent renderer's powder rings, 0.21-0.22, and the widest
+    # sand rings): segment calls it heavy sand, but the powder reading is made and compared
+    assert P.NARROW_RING_DUTY < 0.21 < RING_DUTY_NODES
+    assert not P._narrow_rings((0.21, 3))
     assert not P._narrow_rings((math.nan, 1))                   # one ring: no spacing
     assert not P._narrow_rings(None)                            # (powder: not measured)
 
@@ -53,4 +57,4 @@ def test_heavy_sand_rings_keep_their_reading_whatever_the_powder_reading_scores(
     assert [r["particles"] for r in pol["readings"]] == (["nodes", "antinodes"] if check == "always"
                                                          else ["nodes"])
     if check == "auto":
-        assert pol["ring_duty"] < RING_DUTY_NODES
+        assert pol["ring_duty"] < P.NARROW_RING_DUTY
