@@ -871,7 +871,8 @@ def identify(measurement, *, models=CIRCULAR_MODELS, max_m: int = 8, max_n: int 
     better by >= ``two_mode_gain`` (correlation) is not_a_single_mode; a smaller gain lowers
     the confidence. mound: for light powder, ``[(model, m, n, hub)] -> [(score, phi_deg)]``
     (verify.mound_scores on the powder density): log P += ``mound_weight`` * score on the
-    ``n_mound`` leading labels (see MOUND_WEIGHT).
+    ``n_mound`` leading labels (see MOUND_WEIGHT); a best label scoring below MOUND_MIN is
+    not_a_single_mode.
     """
     meas = measurement if isinstance(measurement, Measurement) else Measurement.from_geometry(measurement)
     models = physics.check_circular_models(models)

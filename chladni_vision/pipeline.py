@@ -516,8 +516,8 @@ class Reading:
         return None if ident is None else (ident.evidence or {}).get("mound_score")
 
     def summary(self) -> dict:
-        """particles, status, (m, n) (the best guess when not a clean mode), pattern score and
-        label posterior: what details["polarity"] reports of each reading."""
+        """particles, status, (m, n) (the best guess when not a clean mode), pattern score, label
+        posterior and (powder) mound score: what details["polarity"] reports of each reading."""
         ident = self.identification
         out = {"particles": self.sand.particles, "status": getattr(self.geometry, "status", None) or "no_pattern",
                "m": None, "n": None, "pattern_score": None, "label_posterior": None, "mound_score": None}
