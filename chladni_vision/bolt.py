@@ -15,6 +15,10 @@ beyond 0.13 a; a disc is where that profile steps from one to the other, sharply
 SHARP_OVER_A), by CONTRAST_MIN x the profile's own scatter over the plate annulus (turned or
 brushed texture, grains), with the disc's side at nearly every angle inside (UNIFORM_IN) and
 the plate's at most angles outside (UNIFORM_OUT: the lines cover some).
+
+The pipeline asks for either side (``sand_brighter`` None, session 9): a disc on the sand's
+side that geometry's test missed still needs the sharp edge and the uniform inside and outside,
+which a heap of sand with lines leaving it does not have (measured in pipeline._read_once).
 """
 from __future__ import annotations
 

@@ -610,8 +610,14 @@ def _read_once(sand, top, ring, models, identify_kw) -> Reading:
     if ring is not None and ring.probability is not None:
         out.measurement.clamp_ring = ring.probability
     if not out.measurement.centre_bolt and getattr(top, "image", None) is not None:
-        # a bolt head on the side of the plate's level that sand cannot reach (bolt.py)
-        disc = centre_disc(top.image, top.center_px, top.radius_px, (sand.details or {}).get("sand_brighter"))
+        # A bolt head in the grey image (bolt.py), on either side of the plate's level: one on the
+        # sand's side that geometry's own test missed passes the disc's sharp round edge and
+        # uniform inside, which a sand heap does not have. Measured on the seven benchmark sets
+        # (both sides against the sandless side only): bolts seen on centre-held plates 42 -> 53 %,
+        # on other plates' m = 2 modes 8.7 -> 10.4 %, on the rest 1.4 -> 2.4 % (identify's
+        # BOLT_HIT / BOLT_FALSE kept at 0.35 / 0.02); exact +2 (a heavy (0, 2), a powder (6, 2)
+        # that was confident wrong), no answer lost, free-edge naming +1 on dev2 and on fresh.
+        disc = centre_disc(top.image, top.center_px, top.radius_px, None)
         if disc:
             out.measurement.centre_bolt = True
             geom.details["centre_disc_over_a"] = disc.radius_over_a

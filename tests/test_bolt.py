@@ -75,3 +75,18 @@ def test_malformed_input_names_the_parameter():
         centre_disc(np.zeros((5, 5, 5, 5)), (2, 2), 2.0, False)
     # a centre too near the border says so instead of guessing
     assert not centre_disc(np.zeros((100, 100), np.uint8), (5.0, 50.0), 80.0, False)
+
+
+@pytest.mark.parametrize("b", [0.04, 0.07])
+def test_either_side_finds_a_bolt_of_the_sands_brightness_and_no_heap(b):
+    """The pipeline asks for a disc on either side (sand_brighter None): a bright bolt on a plate
+    strewn with bright sand (none of it at the centre: the nodal circles lie farther out) is
+    found; lines crossing at a bare centre and a sand heap with the lines leaving it are still
+    no bolt (the lines break the plate's ring round them)."""
+    bright = 255 - _top(disc=(b, 0.0), disc_level=60.0, lines=0)      # bright bolt, bright sand
+    got = centre_disc(bright, C, R, None)
+    assert got and got.radius_over_a == pytest.approx(b, abs=0.006)
+    assert not centre_disc(bright, C, R, sand_brighter=True)           # the sandless side only
+    for kw in (dict(), dict(blob=0.06), dict(lines=6)):
+        got = centre_disc(_top(**kw), C, R, None)
+        assert not got and got.details["reason"] in ("not round", "edge outside the bolt range")
