@@ -146,7 +146,9 @@ def pattern_scores(pe: PolarEvidence, hypotheses, *, nu: float = 0.3) -> list:
 
 def _average_ranks(x: np.ndarray) -> np.ndarray:
     """Ranks of ``x`` scaled to [0, 1], ties sharing their average rank (a bare plate is one big
-    tie at zero density: ordinal ranks would scatter it at random)."""
+    tie at zero density: ordinal ranks would scatter it at random). scipy.stats.rankdata's
+    "average" ranks up to scale; not imported for them: scipy.stats costs ~0.5 s to import, and
+    only powder whose rim band is in doubt loads it (geometry.mound_field_score)."""
     _, inv, cnt = np.unique(x, return_inverse=True, return_counts=True)
     ends = np.cumsum(cnt)
     avg = ends - 0.5 * (cnt + 1)

@@ -8,18 +8,13 @@ import pytest
 from chladni_vision import physics
 from chladni_vision.segment import plate_mask
 from chladni_vision.verify import mound_scores, polar_evidence
-
-SIZE, R = 401, 180.0
-C = ((SIZE - 1) / 2, (SIZE - 1) / 2)
+from test_powder_rim import SIZE, C, R
+from test_powder_rim import _powder as _mode_powder
 
 
 def _powder(model, m, n, phi_deg=0.0, *, power=6, noise=0.0, seed=0, hub=None):
-    """Powder density |w|^power of a mode on a top view, with grain noise; and the plate."""
-    yy, xx = np.mgrid[:SIZE, :SIZE]
-    r, th = np.hypot(xx - C[0], yy - C[1]) / R, np.arctan2(yy - C[1], xx - C[0])
-    kw = {} if hub is None else {"hub_ratio": hub}
-    w = np.abs(physics.mode_shape(physics.get_mode(model, m, n, **kw), np.minimum(r, 1.0), th, phi_deg))
-    d = (w / w[r < 1].max()) ** power
+    """test_powder_rim's powder density of a mode, with grain noise added; and the plate."""
+    d = _mode_powder(model, m, n, phi_deg, power, hub)
     if noise:
         d = d + noise * np.random.default_rng(seed).random(d.shape)
     plate = plate_mask((SIZE, SIZE), C, R)

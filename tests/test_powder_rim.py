@@ -23,10 +23,11 @@ def _polar():
     return np.hypot(xx - C[0], yy - C[1]) / R, np.arctan2(yy - C[1], xx - C[0])
 
 
-def _powder(model, m, n, phi_deg=0.0, power=6):
+def _powder(model, m, n, phi_deg=0.0, power=6, hub=None):
     """Powder density |w|^power of a mode (one law for every lobe: stronger lobes hold more)."""
     r, th = _polar()
-    w = np.abs(physics.mode_shape(physics.get_mode(model, m, n), np.minimum(r, 1.0), th, phi_deg))
+    mode = physics.get_mode(model, m, n, **({} if hub is None else {"hub_ratio": hub}))
+    w = np.abs(physics.mode_shape(mode, np.minimum(r, 1.0), th, phi_deg))
     return (w / w[r < 1].max()) ** power
 
 
